@@ -1,0 +1,99 @@
+"""``imitgp datasets``: look into dataset files."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+app = typer.Typer(help="Look into dataset files (MCAP).", no_args_is_help=True)
+
+
+def _format_info(d: dict) -> str:
+    lines = [f"{d['path']}"]
+    version = d["format_version"]
+    lines.append(f"  format      {'imitgp v' + str(version) if version else 'plain ROS 2 MCAP (no imitgp records)'}"
+                 + (f"; source: {d['source']}" if d["source"] else ""))
+    if d["recovered"]:
+        lines.append("  state       DAMAGED: read from its complete chunks only")
+    rate = f"{d['frame_rate_hz']:.2f} Hz" if d["frame_rate_hz"] else "n/a"
+    lines.append(f"  frames      {d['frames']} on {d['image_topic']}, {rate}, {d['duration_s']:.2f} s")
+    if d["camera"]:
+        cam = d["camera"]
+        lines.append(f"  resolution  {cam['width']}x{cam['height']}, field of view "
+                     f"{cam['hfov_deg']:.1f} x {cam['vfov_deg']:.1f} deg")
+    cmd = d["commands"]
+    if cmd:
+        lines.append(f"  commands    {cmd['count']} on {d['cmd_topic']}: forward "
+                     f"{cmd['forward_mps'][0]:.3f}..{cmd['forward_mps'][1]:.3f} m/s "
+                     f"({cmd['forward_cmps'][0]:.1f}..{cmd['forward_cmps'][1]:.1f} cm/s), yaw "
+                     f"{cmd['yaw_radps'][0]:.3f}..{cmd['yaw_radps'][1]:.3f} rad/s "
+                     f"({cmd['yaw_degps'][0]:.1f}..{cmd['yaw_degps'][1]:.1f} deg/s)")
+    else:
+        lines.append("  commands    none")
+    lines.append("  topics")
+    width = max(len(t["topic"]) for t in d["topics"])
+    for t in d["topics"]:
+        lines.append(f"    {t['topic']:<{width}}  {t['messages']:>7}  {t['type']}")
+    clips = d["clips"]
+    lines.append(f"  clips       {len(clips)}")
+    width = max(len(c["name"]) for c in clips)
+    for c in clips[:50]:
+        lines.append(f"    {c['name']:<{width}}  start {c['start_s']:8.2f} s  "
+                     f"length {c['duration_s']:6.2f} s  {c['frames']:5d} frames")
+    if len(clips) > 50:
+        lines.append(f"    ... {len(clips) - 50} more (see --json)")
+    return "\n".join(lines)
+
+
+@app.command()
+def info(
+    file: Annotated[Path, typer.Argument(help="The dataset (.mcap) to describe.", show_default=False)],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts instead of a table.")] = False,
+) -> None:
+    """Describe a dataset: topics, clips, frames, duration, frame rate, resolution, commands.
+
+    The frame rate is the median over consecutive frames; command ranges are given
+    in the file's SI units and in the controllers' cm/s and deg/s.
+    """
+    from imitgp.data.info import describe
+    from imitgp.data.reader import Dataset
+
+    with Dataset.open(file) as ds:
+        description = describe(ds)
+    if as_json:
+        print(json.dumps(description, indent=2))
+    else:
+        print(_format_info(description))
+
+
+@app.command()
+def export(
+    file: Annotated[Path, typer.Argument(help="The dataset (.mcap).", show_default=False)],
+    clip: Annotated[str, typer.Option("--clip", "-c", help="The clip's name (see datasets info).",
+                                      show_default=False)],
+    video: Annotated[Optional[Path], typer.Option(
+        help="Write the frames as a video: .avi (MJPG), .mp4 (mp4v) or .mkv (lossless FFV1).",
+        show_default=False)] = None,
+    csv: Annotated[Optional[Path], typer.Option(
+        help="Write the per-frame commands as CSV time_s,forward_mps,yaw_radps "
+             "(the format record --from-video reads).", show_default=False)] = None,
+) -> None:
+    """Export one clip as a video and/or a command CSV, for other tools."""
+    from imitgp.data.export import write_clip_csv, write_clip_video
+    from imitgp.data.reader import Dataset
+    from imitgp.errors import DatasetError
+
+    if video is None and csv is None:
+        raise DatasetError("give --video FILE and/or --csv FILE to say what to export")
+    with Dataset.open(file) as ds:
+        data = ds.clip(clip)
+    if video is not None:
+        write_clip_video(data, video)
+        print(f"wrote {video}: {len(data)} frames", file=sys.stderr)
+    if csv is not None:
+        write_clip_csv(data, csv)
+        print(f"wrote {csv}: {len(data)} commands", file=sys.stderr)

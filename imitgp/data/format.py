@@ -1,0 +1,72 @@
+"""The imitgp dataset format: metadata record names, keys and the format version.
+
+A dataset is an MCAP file (profile ``ros2``) of the topics in
+:mod:`imitgp.data.messages`, plus MCAP metadata records:
+
+``imitgp/dataset`` (one)
+    ``format`` = ``imitgp-dataset``, ``format_version``, ``created_by``,
+    ``source`` (what it was recorded or imported from).
+``imitgp/clip`` (one per clip, written as soon as the clip is complete)
+    ``name``, ``start_ns``, ``end_ns`` (half-open ``[start, end)`` in log time),
+    ``frames`` (image messages in that range).
+``imitgp/clip-index`` (one, written last)
+    ``clips``: a JSON list of every clip's fields, so that opening a file reads one
+    record instead of one per clip. A file cut short lacks it; its ``imitgp/clip``
+    records are then found by the record-by-record recovery read.
+
+Files without these records (any ROS 2 MCAP bag) are read too: they hold one clip
+named ``all``, or clips cut by length or listed ranges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "DATASET_RECORD", "CLIP_RECORD", "CLIP_INDEX_RECORD", "ClipInfo"]
+
+FORMAT_NAME = "imitgp-dataset"
+FORMAT_VERSION = 1
+DATASET_RECORD = "imitgp/dataset"
+CLIP_RECORD = "imitgp/clip"
+CLIP_INDEX_RECORD = "imitgp/clip-index"
+
+
+@dataclass(frozen=True)
+class ClipInfo:
+    """A named time range of a dataset (the paper's short sequences).
+
+    Attributes
+    ----------
+    name : str
+        Unique name within the file.
+    start_ns, end_ns : int
+        Half-open log-time range ``[start_ns, end_ns)`` in nanoseconds.
+    frames : int
+        Number of images in the range.
+    """
+
+    name: str
+    start_ns: int
+    end_ns: int
+    frames: int
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the range in seconds."""
+        return (self.end_ns - self.start_ns) / 1e9
+
+    def to_metadata(self) -> dict[str, str]:
+        return {
+            "name": self.name,
+            "start_ns": str(self.start_ns),
+            "end_ns": str(self.end_ns),
+            "frames": str(self.frames),
+        }
+
+    @classmethod
+    def from_metadata(cls, data: dict[str, str]) -> ClipInfo:
+        """Parse an ``imitgp/clip`` record; ValueError when a field is missing or bad."""
+        try:
+            return cls(data["name"], int(data["start_ns"]), int(data["end_ns"]), int(data["frames"]))
+        except KeyError as missing:
+            raise ValueError(f"clip record lacks {missing}") from None

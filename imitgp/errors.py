@@ -1,0 +1,51 @@
+"""The error hierarchy of imitgp.
+
+Every error a user can cause derives from :class:`ImitgpError`; the CLI prints its
+message as one line and exits with code 2. Messages say what went wrong, the bad
+value, and how to fix it.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ImitgpError",
+    "DatasetError",
+    "ImportSourceError",
+    "WorldError",
+    "RecipeError",
+    "GrammarError",
+    "ProgramError",
+    "EvaluationError",
+]
+
+
+class ImitgpError(Exception):
+    """Base class of all errors caused by user input."""
+
+
+class DatasetError(ImitgpError):
+    """A dataset file is missing, unreadable, malformed, or lacks what was asked."""
+
+
+class ImportSourceError(ImitgpError):
+    """A source handed to ``imitgp record`` (video, CSV, bag, tub) cannot be used."""
+
+
+class WorldError(ImitgpError):
+    """A world file of the built-in simulator is malformed."""
+
+
+class RecipeError(ImitgpError):
+    """An experiment recipe is malformed."""
+
+
+class GrammarError(ImitgpError):
+    """A grammar file is malformed."""
+
+
+class ProgramError(ImitgpError):
+    """A program (JSON) is malformed or refers to unknown primitives."""
+
+
+class EvaluationError(ImitgpError):
+    """A program cannot be evaluated on the given data."""
