@@ -91,8 +91,8 @@ def record(
         help="Command topic of the bag (Twist or TwistStamped); found when there is one.",
         rich_help_panel=BAG, show_default=False)] = None,
     no_commands: Annotated[bool, typer.Option(
-        "--no-commands", help="Import a bag that has images but no command topic, recording "
-        "zero commands (for viewing or driving, not for imitation).", rich_help_panel=BAG)] = False,
+        "--no-commands", help="Import a bag that has images but no command topic (no /cmd_vel "
+        "is written; readers see zero commands): for viewing or driving, not for imitation.", rich_help_panel=BAG)] = False,
     max_yaw_deg: Annotated[float, typer.Option(
         help="Tub: yaw rate (deg/s) of a full steering angle (user/angle = +-1).",
         rich_help_panel=TUB)] = 90.0,

@@ -251,7 +251,7 @@ class DatasetWriter:
 
     def abort(self) -> None:
         """Drop what was written (after an import error): no partial file stays behind."""
-        if self._closed:
+        if self._closed and not self._partial.exists():
             return
         self._file.close()
         self._partial.unlink(missing_ok=True)

@@ -146,3 +146,34 @@ def test_bad_option_is_a_usage_error():
     result = imitgp("datasets", "info", "--no-such-option")
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
+
+
+def test_record_real_donkeycar_tub_through_the_cli(tmp_path):
+    from tests.conftest import shared_data
+
+    tub = shared_data("donkey_tub")
+    out = tmp_path / "tub.mcap"
+    result = imitgp("record", "--from-tub", tub, "--max-yaw-deg", "60", "--clip-seconds", "5", "-o", out)
+    assert result.returncode == 0, result.stderr
+    info = json.loads(imitgp("datasets", "info", out, "--json").stdout)
+    assert info["frames"] == 1078 and info["resolution"] == [160, 120]
+    assert info["frame_rate_hz"] == pytest.approx(20.0, rel=0.1)
+    assert all(c["duration_s"] == pytest.approx(5.0) for c in info["clips"])
+    # throttle 0.25 at the default 1 m/s full throttle; steering within +-60 deg/s
+    assert info["commands"]["forward_mps"] == pytest.approx([0.25, 0.25])
+    assert -60.0 <= info["commands"]["yaw_degps"][0] < 0 < info["commands"]["yaw_degps"][1] <= 60.0
+
+
+def test_record_real_ros1_bags_through_the_cli(tmp_path):
+    from tests.conftest import shared_data
+
+    aruco = shared_data("ros1", "aruco_images.bag")
+    out = tmp_path / "aruco.mcap"
+    assert_user_error(imitgp("record", "--from-bag", aruco, "-o", out), "aruco_images.bag", "--no-commands")
+    result = imitgp("record", "--from-bag", aruco, "--no-commands", "-o", out)
+    assert result.returncode == 0, result.stderr
+    info = json.loads(imitgp("datasets", "info", out, "--json").stdout)
+    assert info["frames"] >= 1 and info["resolution"] == [320, 160]
+    assert info["commands"] is None
+    turtles = shared_data("ros1", "turtlesim_teleop.bag")
+    assert_user_error(imitgp("record", "--from-bag", turtles, "-o", tmp_path / "t.mcap"), "turtlesim_teleop.bag")

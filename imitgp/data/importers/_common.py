@@ -188,7 +188,12 @@ def write_dataset(
     command_times = np.asarray([c[0] for c in commands], np.int64)
     frame_times: list[int] = []
     next_cmd = 0
-    writer = DatasetWriter(output, camera=camera, source=source, image_format=image_format)
+    if Path(output).is_dir():
+        raise ImportSourceError(f"{output}: is a directory; give a file name ending in .mcap")
+    try:
+        writer = DatasetWriter(output, camera=camera, source=source, image_format=image_format)
+    except OSError as error:
+        raise ImportSourceError(f"{output}: cannot be written ({error.strerror})") from None
     try:
         for t_ns, image in frames:
             # Interleave: every command up to this frame goes in before it.
@@ -215,6 +220,10 @@ def write_dataset(
     except BaseException:
         writer.abort()
         raise
-    writer.close()
+    try:
+        writer.close()
+    except OSError as error:
+        writer.abort()
+        raise ImportSourceError(f"{output}: cannot be written ({error.strerror})") from None
     return ImportSummary(Path(output), len(frame_times), len(commands), len(clips),
                          (frame_times[-1] - frame_times[0]) / 1e9, camera)
