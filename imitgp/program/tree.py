@@ -1,0 +1,391 @@
+"""Programs as data: typed trees of primitive calls, controller structures, JSON.
+
+A :class:`Node` is an operation (a registered primitive's name), its parameters
+and its children; it may remember the grammar non-terminal it derives from (the
+GP operators use it). A :class:`Program` groups the trees of a controller
+structure (DESIGN.md "Programs"):
+
+``command``
+    one tree, root ``directMove`` (paper sec. 6);
+``free``
+    one tree, which may also read the target's distance and direction (sec. 3.3);
+``restricted``
+    a ``detection`` tree (BOOL) and a ``command`` tree that may read the detection
+    tree's filtered image; when no obstacle is detected the robot goes to the
+    target at an evolved speed (sec. 3.3, Fig. 2).
+
+JSON (``best.json``) has a format version and loads back exactly; loading checks
+every node (known primitive, children of the right types, parameters in range) and
+names the node and parameter that is wrong.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from imitgp.errors import ProgramError
+from imitgp.program.types import Kind, Param, Uniform
+from imitgp.vision import registry as _registry
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "STRUCTURES",
+    "GOAL_PARAMS",
+    "Node",
+    "Program",
+    "node",
+    "walk",
+    "filtered_image_node",
+]
+
+FORMAT_NAME = "imitgp-program"
+FORMAT_VERSION = 1
+
+# Which trees each structure has, and the type of each tree's root.
+STRUCTURES: dict[str, dict[str, Kind]] = {
+    "command": {"command": Kind.COMMAND},
+    "free": {"command": Kind.COMMAND},
+    "restricted": {"detection": Kind.BOOL, "command": Kind.COMMAND},
+}
+# The restricted structure's go-to-goal behaviour (no obstacle): forward speed and
+# a proportional turn toward the target, yaw = gain * direction, bounded.
+GOAL_PARAMS: dict[str, Param] = {
+    "goal_speed": Uniform(0.0, 60.0, unit="cm/s"),
+    "goal_gain": Uniform(0.0, 3.0, unit="(deg/s)/deg"),
+}
+GOAL_MAX_YAW = 90.0  # deg/s
+
+
+@dataclass(frozen=True, eq=False)
+class Node:
+    """One primitive call in a tree.
+
+    Attributes
+    ----------
+    op : str
+        The primitive's registered name.
+    params : mapping
+        Parameter values (window pairs as tuples of :class:`~imitgp.program.types.Window`).
+    children : tuple of Node
+        Inputs, in the primitive's order.
+    symbol : str, optional
+        The grammar non-terminal this node derives from.
+    """
+
+    op: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    children: tuple[Node, ...] = ()
+    symbol: str | None = None
+
+    def __post_init__(self) -> None:
+        params = dict(self.params)
+        spec = _registry.REGISTRY.get(self.op) or (_registry.get(self.op) if _known(self.op) else None)
+        if spec is not None:
+            params = {k: spec.params[k].normalize(v) if k in spec.params else v for k, v in params.items()}
+        object.__setattr__(self, "params", MappingProxyType(params))
+        object.__setattr__(self, "children", tuple(self.children))
+
+    @property
+    def primitive(self) -> _registry.Primitive:
+        return _registry.get(self.op)
+
+    @cached_property
+    def hash(self) -> str:
+        """Canonical hash of the subtree: op, parameters and children (not the symbol)."""
+        spec = self.primitive
+        params = {name: spec.params[name].to_json(value) if name in spec.params else value
+                  for name, value in sorted(self.params.items())}
+        text = json.dumps([self.op, params, [c.hash for c in self.children]], sort_keys=True,
+                          separators=(",", ":"))
+        return hashlib.blake2b(text.encode(), digest_size=12).hexdigest()
+
+    @cached_property
+    def size(self) -> int:
+        return 1 + sum(c.size for c in self.children)
+
+    @cached_property
+    def depth(self) -> int:
+        return 1 + max((c.depth for c in self.children), default=0)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Node) and self.hash == other.hash
+
+    def __hash__(self) -> int:
+        return hash(self.hash)
+
+    # -- JSON -----------------------------------------------------------------------------
+
+    def to_json(self) -> dict:
+        spec = self.primitive
+        out: dict[str, Any] = {"op": self.op}
+        if self.params:
+            out["params"] = {name: spec.params[name].to_json(value) for name, value in self.params.items()}
+        if self.children:
+            out["children"] = [c.to_json() for c in self.children]
+        if self.symbol:
+            out["symbol"] = self.symbol
+        return out
+
+    @classmethod
+    def from_json(cls, data: Any, where: str = "tree") -> Node:
+        """Build and check a tree; ProgramError names the node (path) and the problem."""
+        if not isinstance(data, dict) or not isinstance(data.get("op"), str):
+            raise ProgramError(f"{where}: a node must be an object with an 'op' string, got {_short(data)}")
+        op = data["op"]
+        try:
+            spec = _registry.get(op)
+        except KeyError:
+            raise ProgramError(f"{where}: unknown primitive {op!r}") from None
+        here = f"{where}/{op}"
+        unknown = set(data) - {"op", "params", "children", "symbol"}
+        if unknown:
+            raise ProgramError(f"{here}: unknown field {sorted(unknown)[0]!r}")
+        raw = data.get("params", {})
+        if not isinstance(raw, dict):
+            raise ProgramError(f"{here}: params must be an object")
+        params = {name: spec.params[name].from_json(value) if name in spec.params else value
+                  for name, value in raw.items()}
+        problem = spec.check_params(params)
+        if problem:
+            raise ProgramError(f"{here}: {problem}")
+        children_data = data.get("children", [])
+        if not isinstance(children_data, list):
+            raise ProgramError(f"{here}: children must be a list")
+        if len(children_data) != len(spec.inputs):
+            raise ProgramError(f"{here}: takes {len(spec.inputs)} inputs "
+                               f"({', '.join(k.value for k in spec.inputs) or 'none'}), got {len(children_data)}")
+        children = tuple(cls.from_json(child, f"{here}/{i}") for i, child in enumerate(children_data))
+        for i, (child, kind) in enumerate(zip(children, spec.inputs)):
+            if child.primitive.returns is not kind:
+                raise ProgramError(f"{here}: input {i} must be {kind.value}, but {child.op} gives "
+                                   f"{child.primitive.returns.value}")
+        symbol = data.get("symbol")
+        if symbol is not None and not isinstance(symbol, str):
+            raise ProgramError(f"{here}: symbol must be a string")
+        return cls(op, params, children, symbol)
+
+    # -- printing -------------------------------------------------------------------------
+
+    def label(self) -> str:
+        """``op  name=value ...`` with short numbers (the printer's and the viewer's label)."""
+        parts = [self.op]
+        for name, value in self.params.items():
+            parts.append(f"{name}={_format_value(value)}")
+        return "  ".join(parts)
+
+    def pretty(self) -> str:
+        """The subtree as indented lines."""
+        lines = [self.label()]
+        for i, child in enumerate(self.children):
+            last = i == len(self.children) - 1
+            sub = child.pretty().splitlines()
+            lines.append(("└─ " if last else "├─ ") + sub[0])
+            lines.extend(("   " if last else "│  ") + line for line in sub[1:])
+        return "\n".join(lines)
+
+
+def _known(op: str) -> bool:
+    try:
+        _registry.get(op)
+    except KeyError:
+        return False
+    return True
+
+
+def node(op: str, *children: Node, symbol: str | None = None, **params: Any) -> Node:
+    """Shorthand to build a node: ``node("gaussian", node("videoImage"), sigma=2.0)``."""
+    return Node(op, params, children, symbol)
+
+
+def walk(root: Node, prefix: str) -> Iterator[tuple[str, Node]]:
+    """Pre-order ``(path, node)``; paths like ``command/directMove/0_windowsIntegralCompute``."""
+    stack = [(f"{prefix}/{root.op}", root)]
+    while stack:
+        path, current = stack.pop()
+        yield path, current
+        for i in reversed(range(len(current.children))):
+            child = current.children[i]
+            stack.append((f"{path}/{i}_{child.op}", child))
+
+
+def filtered_image_node(detection: Node) -> Node | None:
+    """The image the detection tree integrates: the input of its first window integral."""
+    for _, current in walk(detection, ""):
+        if current.op == "windowsIntegralCompute":
+            return current.children[0]
+    return None
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, tuple):  # window pairs
+        return "[" + "; ".join(
+            f"{w.sign} x{min(w.x1, w.x2):.2f}-{max(w.x1, w.x2):.2f} y{min(w.y1, w.y2):.2f}-"
+            f"{max(w.y1, w.y2):.2f} a{w.alpha:.3g}" for w in value) + "]"
+    return str(value)
+
+
+def _short(data: Any) -> str:
+    text = json.dumps(data) if not isinstance(data, str) else repr(data)
+    return text if len(text) < 60 else text[:57] + "..."
+
+
+@dataclass(frozen=True, eq=False)
+class Program:
+    """A controller: its structure's trees, structure parameters and bookkeeping.
+
+    Attributes
+    ----------
+    structure : {'command', 'free', 'restricted'}
+    trees : mapping of str to Node
+        ``command`` (and ``detection`` for ``restricted``).
+    params : mapping
+        The restricted structure's go-to-goal parameters (:data:`GOAL_PARAMS`).
+    grammar : str, optional
+        The grammar the program was generated with.
+    camera : dict, optional
+        The camera the program was evolved for (``Camera.to_dict()``).
+    objectives, provenance : dict
+        Scores and where the program comes from (run, generation, dataset).
+    """
+
+    structure: str
+    trees: Mapping[str, Node]
+    params: Mapping[str, float] = field(default_factory=dict)
+    grammar: str | None = None
+    camera: Mapping[str, Any] | None = None
+    objectives: Mapping[str, Any] = field(default_factory=dict)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        shape = STRUCTURES.get(self.structure)
+        if shape is None:
+            raise ProgramError(f"unknown structure {self.structure!r} (use one of {', '.join(STRUCTURES)})")
+        if set(self.trees) != set(shape):
+            raise ProgramError(f"a {self.structure} program has trees {', '.join(shape)}, got "
+                               f"{', '.join(self.trees) or 'none'}")
+        for name, kind in shape.items():
+            root = self.trees[name]
+            if root.primitive.returns is not kind:
+                raise ProgramError(f"{name}: the root must give {kind.value}, {root.op} gives "
+                                   f"{root.primitive.returns.value}")
+        uses_filtered = any(n.op == "previouslyFilteredImage" for _, n in walk(self.trees["command"], ""))
+        if uses_filtered and self.structure != "restricted":
+            raise ProgramError("command: previouslyFilteredImage needs the restricted structure "
+                               "(a detection tree to filter the image)")
+        if self.structure == "restricted":
+            detection = self.trees["detection"]
+            if uses_filtered and filtered_image_node(detection) is None:
+                raise ProgramError("detection: has no windowsIntegralCompute, so there is no filtered image")
+            if any(n.op == "previouslyFilteredImage" for _, n in walk(detection, "")):
+                raise ProgramError("detection: cannot read previouslyFilteredImage (it makes it)")
+            for name, spec in GOAL_PARAMS.items():
+                if name not in self.params:
+                    raise ProgramError(f"params: the restricted structure needs {name}")
+                problem = spec.check(self.params[name])
+                if problem:
+                    raise ProgramError(f"params: {name} {problem}")
+        object.__setattr__(self, "trees", MappingProxyType(dict(self.trees)))
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+
+    @property
+    def size(self) -> int:
+        return sum(t.size for t in self.trees.values())
+
+    @property
+    def depth(self) -> int:
+        return max(t.depth for t in self.trees.values())
+
+    @cached_property
+    def hash(self) -> str:
+        text = json.dumps([self.structure, {k: t.hash for k, t in sorted(self.trees.items())},
+                           dict(sorted(self.params.items()))], separators=(",", ":"))
+        return hashlib.blake2b(text.encode(), digest_size=12).hexdigest()
+
+    def nodes(self) -> Iterator[tuple[str, Node]]:
+        """Every ``(path, node)`` of every tree."""
+        for name in STRUCTURES[self.structure]:
+            yield from walk(self.trees[name], name)
+
+    def pretty(self) -> str:
+        """The trees as indented text, with the structure and its parameters."""
+        lines = [f"structure: {self.structure}" + (f"  grammar: {self.grammar}" if self.grammar else "")]
+        for name, value in self.params.items():
+            lines.append(f"{name}: {_format_value(value)}")
+        for name in STRUCTURES[self.structure]:
+            lines.append(f"{name}:")
+            lines.extend("  " + line for line in self.trees[name].pretty().splitlines())
+        return "\n".join(lines)
+
+    # -- JSON -----------------------------------------------------------------------------
+
+    def to_json(self) -> dict:
+        return {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "structure": self.structure,
+            "grammar": self.grammar,
+            "units": {"forward": "cm/s", "yaw": "deg/s", "target_distance": "cm",
+                      "target_direction": "deg"},
+            "camera": dict(self.camera) if self.camera else None,
+            "params": dict(self.params),
+            "trees": {name: tree.to_json() for name, tree in self.trees.items()},
+            "objectives": dict(self.objectives),
+            "provenance": dict(self.provenance),
+        }
+
+    @classmethod
+    def from_json(cls, data: Any, where: str = "program") -> Program:
+        if not isinstance(data, dict):
+            raise ProgramError(f"{where}: not a program (a JSON object is expected)")
+        if data.get("format") != FORMAT_NAME:
+            raise ProgramError(f"{where}: not an imitgp program (format is {data.get('format')!r})")
+        version = data.get("format_version")
+        if not isinstance(version, int) or version > FORMAT_VERSION:
+            raise ProgramError(f"{where}: format version {version!r} is not one this imitgp reads "
+                               f"(<= {FORMAT_VERSION})")
+        trees_data = data.get("trees")
+        if not isinstance(trees_data, dict):
+            raise ProgramError(f"{where}: 'trees' must be an object")
+        trees = {name: Node.from_json(tree, f"{where}: {name}") for name, tree in trees_data.items()}
+        params = data.get("params") or {}
+        for name, value in params.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ProgramError(f"{where}: params: {name} must be a finite number")
+        try:
+            return cls(structure=str(data.get("structure")), trees=trees, params=params,
+                       grammar=data.get("grammar"), camera=data.get("camera"),
+                       objectives=data.get("objectives") or {}, provenance=data.get("provenance") or {})
+        except ProgramError as error:
+            raise ProgramError(f"{where}: {error}") from None
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the program as JSON (atomically: a temporary file renamed)."""
+        path = Path(path)
+        partial = path.with_name(path.name + ".part")
+        partial.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        os.replace(partial, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Program:
+        """Read and check a program file; ProgramError (one line) when anything is wrong."""
+        path = Path(path)
+        if not path.is_file():
+            raise ProgramError(f"{path}: no such program file")
+        try:
+            data = json.loads(path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise ProgramError(f"{path}: not valid JSON ({error})") from None
+        return cls.from_json(data, where=str(path))

@@ -1,0 +1,57 @@
+"""Window integrals, IMAGE -> REAL: formula (1) of the paper (sec. 3.2).
+
+R = alpha_0 + sum_i alpha_i mu_i, with mu_i = mu_Li + mu_Ri or mu_Li - mu_Ri, the
+means of the pixels of window pair i: a window on the left half and its mirror
+on the right. Coordinates are relative to the image size, so a pair applies to a
+subsampled image too. Means come from one integral image per frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import cv2
+import numpy as np
+
+from imitgp.program.types import Kind, Uniform, Window, WindowPairs
+from imitgp.vision.registry import Image, primitive
+
+
+def window_bounds(window: Window, width: int, height: int) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]]:
+    """Pixel bounds ``(x0, x1, y0, y1)`` (half-open) of the left window and its mirror.
+
+    A window covers the pixels whose span meets its relative range, and at least one
+    pixel in each direction.
+    """
+    lo_x, hi_x = sorted((window.x1, window.x2))
+    lo_y, hi_y = sorted((window.y1, window.y2))
+    x0 = min(int(math.floor(lo_x * width)), width - 1)
+    x1 = max(x0 + 1, min(int(math.ceil(hi_x * width)), width))
+    y0 = min(int(math.floor(lo_y * height)), height - 1)
+    y1 = max(y0 + 1, min(int(math.ceil(hi_y * height)), height))
+    return (x0, x1, y0, y1), (width - x1, width - x0, y0, y1)
+
+
+def _mean(table: np.ndarray, bounds: tuple[int, int, int, int]) -> float:
+    x0, x1, y0, y1 = bounds
+    total = table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
+    return float(total) / ((x1 - x0) * (y1 - y0))
+
+
+@primitive(returns=Kind.REAL, symbol="REAL")
+def windowsIntegralCompute(
+    image: Image,
+    *,
+    alpha0: Annotated[float, Uniform(-180.0, 180.0)],
+    windows: Annotated[tuple, WindowPairs()],
+) -> float:
+    """Linear combination of mirrored window means, formula (1): alpha_0 + sum alpha_i (mu_L +- mu_R)."""
+    height, width = image.shape[:2]
+    table = cv2.integral(image, sdepth=cv2.CV_64F)
+    total = alpha0
+    for window in windows:
+        left, right = window_bounds(window, width, height)
+        mu_left, mu_right = _mean(table, left), _mean(table, right)
+        total += window.alpha * (mu_left + mu_right if window.sign == "+" else mu_left - mu_right)
+    return total

@@ -1,0 +1,229 @@
+"""The registry of primitives: one decorated function per primitive.
+
+``@primitive`` reads a function's signature: positional arguments annotated with
+:data:`Image`, :data:`Flow`, :data:`Real` or :data:`Bool` are its typed inputs;
+keyword-only arguments annotated ``Annotated[type, <Param>]`` are its parameters
+with their Table 1 distribution and range; a keyword-only ``ctx`` receives the
+:class:`FrameContext`. Grammars, generation, JSON, the viewer and both
+interpreters discover primitives here; adding one means adding one function.
+
+Modes say how a primitive sees time (the interpreters honour them identically):
+
+``map``
+    ``fn(*inputs, **params)``: a pure function of the current inputs. For REAL and
+    BOOL inputs it must work elementwise on arrays (the batched interpreter passes
+    whole ``(T,)`` series at once).
+``pair``
+    ``fn(previous, current, **params)``: of the previous frame's input and the
+    current one (one input); on the first frame ``previous`` is the current input.
+``recurrent``
+    ``fn(state, *inputs, **params) -> (state, output)``; ``state`` is None at first.
+``terminal``
+    ``fn(**params, ctx)``: no inputs; reads the frame context. Works on a per-frame
+    context and on a whole-clip one (arrays over time) alike.
+"""
+
+from __future__ import annotations
+
+import inspect
+import typing
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Annotated, Any, Literal
+
+import numpy as np
+
+from imitgp.program.types import Kind, Param
+
+__all__ = [
+    "Image",
+    "Flow",
+    "Real",
+    "Bool",
+    "Command",
+    "FrameContext",
+    "Primitive",
+    "primitive",
+    "REGISTRY",
+    "get",
+]
+
+Image = Annotated[np.ndarray, Kind.IMAGE]
+Flow = Annotated[np.ndarray, Kind.FLOW]
+Real = Annotated[Any, Kind.REAL]
+Bool = Annotated[Any, Kind.BOOL]
+Command = Annotated[Any, Kind.COMMAND]
+
+Mode = Literal["map", "pair", "recurrent", "terminal"]
+
+
+@dataclass(frozen=True)
+class FrameContext:
+    """What a program sees besides its trees' values, for one frame or a whole clip.
+
+    Attributes
+    ----------
+    image : float32[H, W] (or [T, H, W] / list of frames for a clip)
+        The camera image (``videoImage``), gray levels.
+    dt : float (or float64[T])
+        Seconds since the previous frame.
+    rotation : float (or float64[T])
+        Robot heading change since the previous frame, rad, left positive; used to
+        de-rotate optical flow.
+    target_distance : float (or float64[T])
+        Distance to the target, cm (0 when unknown).
+    target_direction : float (or float64[T])
+        Direction of the target, degrees, left positive (0 when unknown).
+    camera_k : float64[3, 3]
+        Intrinsics of ``image``; flow primitives rescale it to their input's size.
+    filtered : IMAGE or None
+        The detection tree's filtered image (``previouslyFilteredImage``), in the
+        restricted structure only.
+    """
+
+    image: Any
+    dt: Any
+    rotation: Any
+    target_distance: Any
+    target_direction: Any
+    camera_k: np.ndarray
+    filtered: Any = None
+    size: tuple[int, int] = (0, 0)  # (width, height) of ``image``
+
+    def at(self, t: int, filtered: Any = None) -> FrameContext:
+        """The per-frame context of frame ``t`` of a clip context."""
+        return FrameContext(self.image[t], float(self.dt[t]), float(self.rotation[t]),
+                            float(self.target_distance[t]), float(self.target_direction[t]),
+                            self.camera_k, filtered, self.size)
+
+
+@dataclass(frozen=True, eq=False)
+class Primitive:
+    """A registered primitive: its signature, parameters and implementation."""
+
+    name: str
+    returns: Kind
+    inputs: tuple[Kind, ...]
+    params: Mapping[str, Param]
+    symbol: str
+    mode: Mode
+    fn: Callable
+    doc: str
+    wants_ctx: bool = False
+    extension: bool = False  # beyond the paper: only in grammars that opt in
+    per_frame: bool = field(default=False)
+
+    @property
+    def summary(self) -> str:
+        """First line of the docstring."""
+        return self.doc.strip().splitlines()[0] if self.doc.strip() else self.name
+
+    def check_params(self, params: Mapping[str, Any]) -> str | None:
+        """None when ``params`` are complete and in range, else the first problem."""
+        unknown = set(params) - set(self.params)
+        if unknown:
+            return f"unknown parameter {sorted(unknown)[0]!r} (known: {', '.join(self.params) or 'none'})"
+        for name, spec in self.params.items():
+            if name not in params:
+                return f"parameter {name} is missing"
+            problem = spec.check(params[name])
+            if problem:
+                return f"parameter {name} {problem}"
+        return None
+
+    def sample_params(self, rng: np.random.Generator) -> dict[str, Any]:
+        return {name: spec.sample(rng) for name, spec in self.params.items()}
+
+
+REGISTRY: dict[str, Primitive] = {}
+
+
+def _kind_of(annotation: Any) -> Kind | None:
+    if typing.get_origin(annotation) is Annotated:
+        for extra in typing.get_args(annotation)[1:]:
+            if isinstance(extra, Kind):
+                return extra
+    return None
+
+
+def _param_of(annotation: Any) -> Param | None:
+    if typing.get_origin(annotation) is Annotated:
+        for extra in typing.get_args(annotation)[1:]:
+            if isinstance(extra, Param):
+                return extra
+    return None
+
+
+def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", name: str | None = None,
+              extension: bool = False) -> Callable[[Callable], Callable]:
+    """Register a function as a primitive (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    returns : Kind
+        The type of the output.
+    symbol : str, optional
+        The grammar's class of the primitive (e.g. ``SPATIAL_FILTER``); defaults to
+        the return type's name.
+    mode : {'map', 'pair', 'recurrent', 'terminal'}
+        How the primitive sees time.
+    name : str, optional
+        The name in programs and grammars (default: the function's name).
+    extension : bool
+        True for primitives beyond the paper (grammars opt in).
+    """
+
+    def register(fn: Callable) -> Callable:
+        hints = typing.get_type_hints(fn, include_extras=True)
+        signature = inspect.signature(fn)
+        inputs: list[Kind] = []
+        params: dict[str, Param] = {}
+        wants_ctx = False
+        positional = [p for p in signature.parameters.values()
+                      if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        skip = {"pair": 1, "recurrent": 1}.get(mode, 0)  # previous input / state
+        for p in positional[skip:]:
+            kind = _kind_of(hints.get(p.name))
+            if kind is None:
+                raise TypeError(f"{fn.__name__}: input {p.name} needs an Image/Flow/Real/Bool annotation")
+            inputs.append(kind)
+        for p in signature.parameters.values():
+            if p.kind is not p.KEYWORD_ONLY:
+                continue
+            if p.name == "ctx":
+                wants_ctx = True
+                continue
+            spec = _param_of(hints.get(p.name))
+            if spec is None:
+                raise TypeError(f"{fn.__name__}: parameter {p.name} needs Annotated[type, Param]")
+            params[p.name] = spec
+        if mode == "pair" and len(inputs) != 1:
+            raise TypeError(f"{fn.__name__}: a pair primitive takes (previous, current)")
+        primitive_name = name or fn.__name__
+        if primitive_name in REGISTRY:
+            raise ValueError(f"primitive {primitive_name!r} is registered twice")
+        per_frame = any(k in (Kind.IMAGE, Kind.FLOW) for k in inputs) or returns in (Kind.IMAGE, Kind.FLOW)
+        REGISTRY[primitive_name] = Primitive(
+            name=primitive_name, returns=returns, inputs=tuple(inputs),
+            params=MappingProxyType(params), symbol=symbol or returns.value, mode=mode, fn=fn,
+            doc=inspect.getdoc(fn) or "", wants_ctx=wants_ctx, extension=extension,
+            per_frame=per_frame and mode != "terminal",
+        )
+        return fn
+
+    return register
+
+
+def get(name: str) -> Primitive:
+    """The primitive called ``name``; KeyError naming the known ones otherwise."""
+    _load_builtin()
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown primitive {name!r}") from None
+
+
+def _load_builtin() -> None:
+    """Import the modules that register the built-in primitives (once; cheap after)."""
+    import imitgp.vision.primitives  # noqa: F401
