@@ -15,7 +15,7 @@ from typing import Annotated, Optional
 import typer
 
 from imitgp import __version__
-from imitgp.cli import datasets, record
+from imitgp.cli import datasets, drive, programs, record
 from imitgp.errors import ImitgpError
 
 app = typer.Typer(
@@ -32,6 +32,9 @@ app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 app.command(name="record")(record.record)
+app.command(name="drive")(drive.drive)
+app.command(name="show")(programs.show)
+app.command(name="primitives")(programs.primitives)
 app.add_typer(datasets.app, name="datasets")
 
 

@@ -138,11 +138,8 @@ def coarse_to_fine(prev: np.ndarray, cur: np.ndarray, solver: Solver, *, levels:
     """
     count = level_count(prev.shape, levels)
     prevs, curs = pyramid(prev, count), pyramid(cur, count)
-    u = v = None
-    for index in range(count - 1, -1, -1):
-        if u is not None and v is not None:
-            shape = prevs[index].shape
-            u, v = upsample(u, shape), upsample(v, shape)
-        u, v = solver(prevs[index], curs[index], u, v, index)
-    assert u is not None and v is not None  # count >= 1
+    u, v = solver(prevs[-1], curs[-1], None, None, count - 1)
+    for index in range(count - 2, -1, -1):
+        shape = prevs[index].shape
+        u, v = solver(prevs[index], curs[index], upsample(u, shape), upsample(v, shape), index)
     return finite_flow(u, v)

@@ -204,20 +204,23 @@ def _hs_derivatives(prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.n
     return ix, iy, it
 
 
-def _hs_iterate(ix: np.ndarray, iy: np.ndarray, it: np.ndarray, flow0: np.ndarray, *,
-                alpha2: float, iterations: int) -> np.ndarray:
-    """Jacobi iterations of Horn & Schunck, linearised about ``flow0``.
+def _hs_iterate(ix: np.ndarray, iy: np.ndarray, it: np.ndarray, u0: np.ndarray | None,
+                v0: np.ndarray | None, *, alpha2: float,
+                iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobi iterations of Horn & Schunck, linearised about (u0, v0) (None: zero).
 
-    ``ix, iy, it`` are the derivatives of (prev, cur warped by flow0). The smoothness
-    term acts on the total flow u = u0 + du, so with it' = it - ix u0 - iy v0 the
-    update is plain Horn-Schunck on u, started at u0:
+    ``ix, iy, it`` are the derivatives of (prev, cur warped by the initial flow).
+    The smoothness term acts on the total flow u = u0 + du, so with
+    it' = it - ix u0 - iy v0 the update is plain Horn-Schunck on u, started at u0:
     u <- avg(u) - ix (ix avg(u) + iy avg(v) + it') / (alpha^2 + eps + ix^2 + iy^2).
     """
-    u = np.ascontiguousarray(flow0[..., 0])
-    v = np.ascontiguousarray(flow0[..., 1])
     offset = it.copy()
-    offset -= ix * u
-    offset -= iy * v
+    if u0 is None or v0 is None:
+        u, v = np.zeros_like(it), np.zeros_like(it)
+    else:
+        u, v = u0.copy(), v0.copy()
+        cv2.accumulateProduct(-ix, u, offset)
+        cv2.accumulateProduct(-iy, v, offset)
     inverse = cv2.multiply(ix, ix)
     cv2.accumulateSquare(iy, inverse)
     inverse += np.float32(alpha2 + HS_EPSILON)
@@ -235,7 +238,7 @@ def _hs_iterate(ix: np.ndarray, iy: np.ndarray, it: np.ndarray, flow0: np.ndarra
         cv2.accumulateProduct(minus_iy, residual, v_avg)
         u, u_avg = u_avg, u
         v, v_avg = v_avg, v
-    return np.dstack((u, v))
+    return u, v
 
 
 def horn_schunck(prev: np.ndarray, cur: np.ndarray, *, alpha2: float,
@@ -287,12 +290,13 @@ def horn_schunck(prev: np.ndarray, cur: np.ndarray, *, alpha2: float,
     prev, cur, scale = rescale_pair(prev, cur)
     weight = alpha2 * scale * scale
 
-    def solve(prev_l: np.ndarray, cur_l: np.ndarray, flow0: np.ndarray) -> np.ndarray:
-        warped = cur_l if not flow0.any() else warp(cur_l, flow0)
+    def solve(prev_l: np.ndarray, cur_l: np.ndarray, u0: np.ndarray | None,
+              v0: np.ndarray | None, level: int) -> tuple[np.ndarray, np.ndarray]:
+        warped = cur_l if u0 is None or v0 is None else warp(cur_l, u0, v0)
         ix, iy, it = _hs_derivatives(prev_l, warped)
-        return _hs_iterate(ix, iy, it, flow0, alpha2=weight, iterations=iterations)
+        return _hs_iterate(ix, iy, it, u0, v0, alpha2=weight, iterations=iterations)
 
-    return finite_flow(coarse_to_fine(prev, cur, solve, levels=levels))
+    return coarse_to_fine(prev, cur, solve, levels=levels)
 
 
 # ---------------------------------------------------------------------------------------
@@ -352,7 +356,8 @@ def lucas_kanade(prev: np.ndarray, cur: np.ndarray, *, window: int,
     prev, cur, scale = rescale_pair(prev, cur)
     eps = np.float32(LK_EPSILON * scale * scale)
 
-    def solve(prev_l: np.ndarray, cur_l: np.ndarray, flow0: np.ndarray) -> np.ndarray:
+    def solve(prev_l: np.ndarray, cur_l: np.ndarray, u0: np.ndarray | None,
+              v0: np.ndarray | None, level: int) -> tuple[np.ndarray, np.ndarray]:
         gx = cv2.Sobel(prev_l, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=_BORDER)
         gy = cv2.Sobel(prev_l, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=_BORDER)
         sxx = _box_mean(cv2.multiply(gx, gx), window) + eps
@@ -366,18 +371,21 @@ def lucas_kanade(prev: np.ndarray, cur: np.ndarray, *, window: int,
         sxx *= det
         syy *= det
         sxy *= det
-        flow = flow0.copy()
+        if u0 is None or v0 is None:
+            u, v = np.zeros_like(prev_l), np.zeros_like(prev_l)
+        else:
+            u, v = u0.copy(), v0.copy()
         for step in range(iterations):
-            warped = cur_l if step == 0 and not flow0.any() else warp(cur_l, flow)
+            warped = cur_l if step == 0 and u0 is None else warp(cur_l, u, v)
             error = cv2.subtract(warped, prev_l)
             bx = _box_mean(cv2.multiply(gx, error), window)
             by = _box_mean(cv2.multiply(gy, error), window)
             # d = -(S^-1) b, S^-1 = [[syy, -sxy], [-sxy, sxx]] / det
-            flow[..., 0] -= syy * bx - sxy * by
-            flow[..., 1] -= sxx * by - sxy * bx
-        return flow
+            u -= syy * bx - sxy * by
+            v -= sxx * by - sxy * bx
+        return u, v
 
-    return finite_flow(coarse_to_fine(prev, cur, solve, levels=levels))
+    return coarse_to_fine(prev, cur, solve, levels=levels)
 
 
 # ---------------------------------------------------------------------------------------
@@ -441,10 +449,9 @@ def block_matching(prev: np.ndarray, cur: np.ndarray, *, block: int = BM_BLOCK,
     v = _parabola(cost.reshape(side, side, -1), best_row, best_col, cells, axis=0) + offsets[best_row]
     vectors = np.dstack((u.reshape(grid[1], grid[0]), v.reshape(grid[1], grid[0]))).astype(np.float32)
     vectors *= np.float32(factor)
-    flow = cv2.resize(vectors, (width, height), interpolation=cv2.INTER_LINEAR)
-    if flow.ndim == 2:  # cv2 drops a singleton channel axis; never here, as there are 2
-        flow = flow[..., None]
-    return finite_flow(np.ascontiguousarray(flow, dtype=np.float32))
+    u_full = cv2.resize(np.ascontiguousarray(vectors[..., 0]), (width, height), interpolation=cv2.INTER_LINEAR)
+    v_full = cv2.resize(np.ascontiguousarray(vectors[..., 1]), (width, height), interpolation=cv2.INTER_LINEAR)
+    return finite_flow(u_full, v_full)
 
 
 def _parabola(cost: np.ndarray, row: np.ndarray, col: np.ndarray, cells: np.ndarray, *,

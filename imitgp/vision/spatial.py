@@ -8,6 +8,7 @@ image size except ``subsampling``; all accept images down to 1x1.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Annotated
 
@@ -48,8 +49,11 @@ def threshold(image: Image, *, level: Annotated[float, Uniform(0.0, 255.0, unit=
     return cv2.threshold(image, level, 255.0, cv2.THRESH_BINARY)[1]
 
 
+@functools.lru_cache(maxsize=256)
 def gabor_kernel(orientation: float, wavelength: float, bandwidth: float) -> np.ndarray:
     """The real Gabor kernel of an orientation (deg), wavelength (px) and bandwidth (octaves).
+
+    Cached: a program applies the same kernel to every frame.
 
     sigma = wavelength / pi * sqrt(ln 2 / 2) * (2^b + 1) / (2^b - 1).
     """
@@ -57,6 +61,7 @@ def gabor_kernel(orientation: float, wavelength: float, bandwidth: float) -> np.
     half = min(GABOR_MAX_HALF, max(1, math.ceil(3 * sigma)))
     kernel = cv2.getGaborKernel((2 * half + 1, 2 * half + 1), sigma, math.radians(orientation),
                                 wavelength, GABOR_ASPECT, 0.0, ktype=cv2.CV_32F)
+    kernel.setflags(write=False)  # shared through the cache
     return kernel
 
 

@@ -39,7 +39,7 @@ from imitgp.data.importers._common import (
 )
 from imitgp.errors import ImportSourceError
 
-__all__ = ["CSV_COLUMNS", "read_commands_csv", "import_video"]
+__all__ = ["CSV_COLUMNS", "read_commands_csv", "import_video", "open_video", "video_frames"]
 
 CSV_COLUMNS = ("time_s", "forward_mps", "yaw_radps")
 
@@ -90,7 +90,9 @@ def read_commands_csv(path: str | os.PathLike) -> list[tuple[int, float, float]]
     return commands
 
 
-def _open_video(path: Path, fps: float | None) -> tuple[cv2.VideoCapture, float, int]:
+def open_video(path: Path, fps: float | None) -> tuple[cv2.VideoCapture, float, int]:
+    """Open a video: (capture, frame rate, frame count as stated by the container)."""
+    path = Path(path)
     if not path.is_file():
         raise ImportSourceError(f"{path}: no such video file")
     capture = cv2.VideoCapture(str(path))
@@ -103,8 +105,9 @@ def _open_video(path: Path, fps: float | None) -> tuple[cv2.VideoCapture, float,
     return capture, float(rate), int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
 
 
-def _frames(capture: cv2.VideoCapture, path: Path, fps: float,
-            size: tuple[int, int] | None) -> Iterator[tuple[int, np.ndarray]]:
+def video_frames(capture: cv2.VideoCapture, path: Path, fps: float,
+                 size: tuple[int, int] | None) -> Iterator[tuple[int, np.ndarray]]:
+    """``(t_ns, gray uint8 frame)`` at ``size``; frame k at k / fps. Releases the capture."""
     index = 0
     try:
         while True:
@@ -156,7 +159,7 @@ def import_video(
     """
     video, commands_path = Path(video), Path(commands)
     command_list = read_commands_csv(commands_path)
-    capture, rate, _ = _open_video(video, fps)
+    capture, rate, _ = open_video(video, fps)
     native = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
     try:
         # The lens is square-pixelled at the video's size; resizing may change the aspect.
@@ -170,7 +173,7 @@ def import_video(
         output,
         camera=camera,
         source=f"video {video.name} + commands {commands_path.name}",
-        frames=_frames(capture, video, rate, size),
+        frames=video_frames(capture, video, rate, size),
         commands=command_list,
         plan=plan,
         image_format=image_format,

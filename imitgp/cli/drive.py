@@ -1,0 +1,69 @@
+"""``imitgp drive``: run a controller on a video as if live (the streaming interpreter)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from imitgp.cli._console import info, progress_bar
+
+
+def drive(
+    program: Annotated[Path, typer.Argument(help="The controller (a program JSON, e.g. runs/x/best.json).",
+                                            show_default=False)],
+    video: Annotated[Path, typer.Option(help="The video to drive on (any format OpenCV reads).",
+                                        show_default=False)],
+    commands_out: Annotated[Optional[Path], typer.Option(
+        help="Write the commands as CSV time_s,forward_mps,yaw_radps (SI; the format "
+             "record --from-video reads). Default: print them to stdout.", show_default=False)] = None,
+    hfov: Annotated[float, typer.Option(
+        help="Horizontal field of view of the video's camera, degrees (used when the program "
+             "records no camera).")] = 100.0,
+    fps: Annotated[Optional[float], typer.Option(
+        help="Frame rate, when the video states none or a wrong one.", show_default=False)] = None,
+) -> None:
+    """Run a controller frame by frame on a video, as a robot would, and give its commands.
+
+    Frames are turned to gray and resized to the camera the program was evolved for.
+    The rotation used to de-rotate optical flow is the controller's own previous yaw
+    command (no odometry in a video). Steps that give a non-finite command return the
+    safe command (0, 0) and are counted.
+    """
+    import numpy as np
+
+    from imitgp.data.camera import Camera
+    from imitgp.data.importers.video import open_video, video_frames
+    from imitgp.data.units import cmps_to_mps, degps_to_radps
+    from imitgp.evaluate.streaming import Controller
+    from imitgp.program.tree import Program
+
+    controller_program = Program.load(program)
+    camera_info = controller_program.camera
+    capture, rate, count = open_video(video, fps)
+    if camera_info:
+        camera = Camera(int(camera_info["width"]), int(camera_info["height"]), float(camera_info["fx"]),
+                        float(camera_info["fy"]), float(camera_info["cx"]), float(camera_info["cy"]))
+    else:
+        import cv2
+
+        native = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        camera = Camera.from_hfov(*native, hfov).resized(320, 160)
+    controller = Controller(controller_program, camera)
+    rows = []
+    with progress_bar(f"driving {video.name}", total=count or None) as update:
+        for index, (t_ns, frame) in enumerate(video_frames(capture, video, rate, (camera.width, camera.height))):
+            forward, yaw = controller.step(frame, 1.0 / rate)
+            rows.append((t_ns / 1e9, float(cmps_to_mps(forward)), float(degps_to_radps(yaw))))
+            update(index + 1)
+    lines = ["time_s,forward_mps,yaw_radps"] + [f"{t:.6f},{v:.9g},{w:.9g}" for t, v, w in rows]
+    if commands_out is not None:
+        commands_out.write_text("\n".join(lines) + "\n")
+    else:
+        sys.stdout.write("\n".join(lines) + "\n")
+    yaw_degps = np.degrees([w for _, _, w in rows])
+    info(f"drove {len(rows)} frames at {rate:.3g} Hz: yaw {yaw_degps.min():.1f}..{yaw_degps.max():.1f} deg/s, "
+         f"{controller.faults} faults" + (f" (last: {controller.last_error})" if controller.faults else "")
+         + (f"; wrote {commands_out}" if commands_out else ""))
