@@ -16,6 +16,7 @@ __all__ = [
     "GrammarError",
     "ProgramError",
     "EvaluationError",
+    "RunInterrupted",
 ]
 
 
@@ -49,3 +50,7 @@ class ProgramError(ImitgpError):
 
 class EvaluationError(ImitgpError):
     """A program cannot be evaluated on the given data."""
+
+
+class RunInterrupted(ImitgpError):
+    """An evolution was stopped (Ctrl-C) after checkpointing its last complete generation."""

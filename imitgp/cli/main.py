@@ -15,8 +15,8 @@ from typing import Annotated, Optional
 import typer
 
 from imitgp import __version__
-from imitgp.cli import datasets, drive, programs, record
-from imitgp.errors import ImitgpError
+from imitgp.cli import datasets, drive, evolve, programs, record, sim
+from imitgp.errors import ImitgpError, RunInterrupted
 
 app = typer.Typer(
     name="imitgp",
@@ -31,11 +31,14 @@ app = typer.Typer(
     rich_markup_mode="rich",
     context_settings={"help_option_names": ["-h", "--help"]},
 )
+app.command(name="evolve")(evolve.evolve)
+app.command(name="eval")(evolve.evaluate)
 app.command(name="record")(record.record)
 app.command(name="drive")(drive.drive)
 app.command(name="show")(programs.show)
 app.command(name="primitives")(programs.primitives)
 app.add_typer(datasets.app, name="datasets")
+app.add_typer(sim.app, name="sim")
 
 
 def _version(value: bool) -> None:
@@ -65,6 +68,9 @@ def main() -> None:
         warnings.showwarning = _show_warning
     try:
         app()
+    except RunInterrupted as stopped:
+        print(f"imitgp: {stopped}", file=sys.stderr)
+        sys.exit(130)
     except ImitgpError as error:
         if debug:
             raise

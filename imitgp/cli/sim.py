@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -17,13 +17,13 @@ app = typer.Typer(help="The built-in simulated worlds: list them, draw maps and 
 @app.command()
 def render(
     world: Annotated[str, typer.Argument(help="A built-in world name (see 'imitgp sim list') or a world file.")],
-    map_png: Annotated[Optional[Path], typer.Option(
+    map_png: Annotated[Path | None, typer.Option(
         "--map", help="Write the top-down map (walls, obstacles, courses) to this PNG.",
         show_default=False)] = None,
-    view_png: Annotated[Optional[Path], typer.Option(
+    view_png: Annotated[Path | None, typer.Option(
         "--view", help="Write the camera view at a course's start to this PNG (needs --course).",
         show_default=False)] = None,
-    course: Annotated[Optional[str], typer.Option(help="Course for --view (default: the first).",
+    course: Annotated[str | None, typer.Option(help="Course for --view (default: the first).",
                                                   show_default=False)] = None,
     expert: Annotated[bool, typer.Option(help="Draw the expert's trajectories on the map.")] = False,
     width: Annotated[int, typer.Option(help="Camera image width in pixels.")] = 320,

@@ -26,7 +26,7 @@ from imitgp.program.tree import GOAL_MAX_YAW, Node, Program, filtered_image_node
 from imitgp.program.types import Kind
 from imitgp.vision.registry import FrameContext
 
-__all__ = ["BatchedResult", "run_batched", "goal_command"]
+__all__ = ["BatchedResult", "SubtreeCache", "run_batched", "goal_command"]
 
 
 @dataclass
@@ -56,6 +56,48 @@ class _Invalid(Exception):
     pass
 
 
+# Scalar series are small (T floats) and their subtrees hold most of the work: cache them.
+_CACHED_KINDS = (Kind.REAL, Kind.BOOL)
+
+
+class SubtreeCache:
+    """Results of REAL and BOOL subtrees by (clip, canonical hash), least recently used out.
+
+    Evolution re-evaluates the same subtrees over and over (crossover moves them
+    between individuals); their scalar series are a few hundred bytes per clip, so a
+    bounded cache of them avoids most of the image and flow work.
+    """
+
+    def __init__(self, max_bytes: int = 64 << 20) -> None:
+        from collections import OrderedDict
+
+        self.max_bytes = max_bytes
+        self.bytes = 0
+        self.hits = self.misses = 0
+        self._items: OrderedDict = OrderedDict()
+
+    def __contains__(self, key) -> bool:
+        found = key in self._items
+        self.hits += found
+        self.misses += not found
+        return found
+
+    def get(self, key):
+        self._items.move_to_end(key)
+        return self._items[key]
+
+    def put(self, key, value: np.ndarray) -> None:
+        if key in self._items:
+            return
+        value = np.array(value)  # a private copy: callers must not see it change
+        value.setflags(write=False)
+        self._items[key] = value
+        self.bytes += value.nbytes + 100
+        while self.bytes > self.max_bytes and self._items:
+            _, old = self._items.popitem(last=False)
+            self.bytes -= old.nbytes + 100
+
+
 def goal_command(program: Program, ctx: FrameContext) -> tuple[np.ndarray, np.ndarray]:
     """The restricted structure's go-to-goal command over the context's frames."""
     direction = np.asarray(ctx.target_direction, np.float64)
@@ -65,8 +107,10 @@ def goal_command(program: Program, ctx: FrameContext) -> tuple[np.ndarray, np.nd
 
 
 class _ClipEvaluator:
-    def __init__(self, ctx: FrameContext, count: int, keep: bool) -> None:
+    def __init__(self, ctx: FrameContext, count: int, keep: bool, cache: SubtreeCache | None = None,
+                 clip_key: str = "") -> None:
         self.ctx, self.count, self.keep = ctx, count, keep
+        self.cache, self.clip_key = (None if keep else cache), clip_key
         self.memo: dict[str, Any] = {}
         self.outputs: dict[str, Any] = {}
         self.filtered: Any = None
@@ -77,10 +121,13 @@ class _ClipEvaluator:
 
     def _eval(self, current: Node, paths: dict, where: str) -> Any:
         key = current.hash
+        spec = current.primitive
+        cached = spec.returns in _CACHED_KINDS and self.cache is not None
         if key in self.memo:
             value = self.memo[key]
+        elif cached and (self.clip_key, key) in self.cache:
+            value = self.memo[key] = self.cache.get((self.clip_key, key))
         else:
-            spec = current.primitive
             inputs = [self._eval(child, paths, f"{where}/{i}_{child.op}")
                       for i, child in enumerate(current.children)]
             try:
@@ -92,18 +139,28 @@ class _ClipEvaluator:
                 bad = int(np.flatnonzero(~np.isfinite(np.reshape(value, (self.count, -1))).all(axis=1))[0])
                 raise _Invalid(f"{where}: non-finite value on frame {bad}")
             self.memo[key] = value
+            if cached:
+                self.cache.put((self.clip_key, key), value)
         if self.keep:
             self.outputs[paths.get(id(current), where)] = value
         return value
 
 
-def run_batched(program: Program, ctx: FrameContext, *, keep: bool = False) -> BatchedResult:
+def run_batched(program: Program, ctx: FrameContext, *, keep: bool = False,
+                cache: SubtreeCache | None = None, clip_key: str = "") -> BatchedResult:
     """Evaluate ``program`` on the clip context ``ctx`` (see :func:`~imitgp.evaluate.clip_context`).
+
+    Parameters
+    ----------
+    keep : bool
+        Return every node's output (for viewers; bypasses the cache).
+    cache : SubtreeCache, optional
+        Shared results of scalar subtrees, keyed by ``clip_key`` and subtree hash.
 
     Never raises for a bad program or bad values: see :class:`BatchedResult`.
     """
     count = len(ctx.dt)
-    evaluator = _ClipEvaluator(ctx, count, keep)
+    evaluator = _ClipEvaluator(ctx, count, keep, cache, clip_key)
     with np.errstate(all="ignore"):  # overflow and 0/0 become inf/NaN, caught below
         return _run(program, ctx, evaluator, count, keep)
 
@@ -115,8 +172,10 @@ def _run(program: Program, ctx: FrameContext, evaluator: _ClipEvaluator, count: 
             detection = program.trees["detection"]
             obstacle = np.asarray(evaluator.run(detection, "detection"), bool)
             source = filtered_image_node(detection)
-            if source is not None:
-                evaluator.filtered = evaluator.memo[source.hash]
+            if source is not None:  # computed unless the detection's scalar came from the cache
+                evaluator.filtered = evaluator.memo.get(source.hash)
+                if evaluator.filtered is None:
+                    evaluator.filtered = evaluator._eval(source, {}, "detection/filtered")
             command = evaluator.run(program.trees["command"], "command")
             goal_forward, goal_yaw = goal_command(program, ctx)
             forward = np.where(obstacle, command[:, 0], goal_forward)

@@ -1,0 +1,162 @@
+"""``imitgp inspect``: a program on a dataset's clips, as scores or in the Rerun viewer."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from imitgp.cli._console import info
+from imitgp.errors import DatasetError, ImitgpError
+
+
+def _dataset_path(program_path: Path, provenance: dict, dataset: Optional[Path]) -> Path:
+    """``--dataset``, else the program's ``provenance.dataset`` (as given, or beside the program)."""
+    if dataset is not None:
+        return dataset
+    recorded = provenance.get("dataset")
+    if not recorded:
+        raise DatasetError(f"{program_path}: the program names no dataset (provenance.dataset); "
+                           "give one with --dataset FILE")
+    path = Path(str(recorded)).expanduser()
+    if not path.is_absolute() and not path.exists() and (program_path.parent / path).exists():
+        return program_path.parent / path
+    if not path.exists():
+        raise DatasetError(f"{program_path}: its dataset {recorded} (provenance.dataset) is not there; "
+                           "give one with --dataset FILE")
+    return path
+
+
+def _plain(value: float) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def _cell(value: float) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.4g}"
+
+
+def inspect(
+    program: Annotated[Path, typer.Argument(help="The program (a program JSON, e.g. runs/x/best.json).",
+                                            show_default=False)],
+    dataset: Annotated[Optional[Path], typer.Option(
+        help="The dataset to run it on. Default: the one the program records (provenance.dataset).",
+        show_default=False)] = None,
+    clip: Annotated[Optional[str], typer.Option(help="The clip to inspect (default: the first).",
+                                                show_default=False)] = None,
+    all_clips: Annotated[bool, typer.Option("--all", help="Every clip (one after the other in the viewer).")] = False,
+    spawn: Annotated[bool, typer.Option("--rerun", help="Show it in a Rerun viewer (spawned).")] = False,
+    save: Annotated[Optional[Path], typer.Option(help="Write a Rerun recording (.rrd) instead of showing it.",
+                                                 show_default=False)] = None,
+    serve: Annotated[bool, typer.Option("--serve", help="Serve the Rerun web viewer; prints its address and "
+                                        "waits for Ctrl-C.")] = False,
+    web_port: Annotated[int, typer.Option(help="Port of the web viewer (--serve).")] = 9090,
+    grpc_port: Annotated[int, typer.Option(help="Port of the data server (--serve).")] = 9876,
+    jpeg_quality: Annotated[int, typer.Option(
+        min=0, max=100, help="JPEG quality of the logged images (used where it makes them smaller); "
+                             "0 logs raw images.")] = 85,
+    resize: Annotated[bool, typer.Option(
+        "--resize/--native-size", help="Resize frames to the camera the program was evolved for "
+                                       "(when it records one), as drive does.")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the scores as JSON for scripts.")] = False,
+) -> None:
+    """Run a program on a dataset's clips: print its tree and scores, or show every node in Rerun.
+
+    Scores are formula (3) of Barate & Manzanera (2009): F and Y, the root of the summed
+    squared differences to the recorded forward (cm/s) and yaw (deg/s) commands, and the
+    per-frame RMSEs. With --rerun, --save or --serve each frame shows the input, every
+    node's output (images, flows in colour, window boxes, series), the recorded (yellow)
+    and evolved (red) commands as arrows and plots, and the tree (docs/viewer.md).
+
+    Examples:
+
+      imitgp inspect runs/x/best.json --dataset demo.mcap
+
+      imitgp inspect best.json --dataset demo.mcap --all --save best.rrd
+    """
+    from imitgp.data.reader import Dataset
+    from imitgp.evaluate import clip_context, run_batched
+    from imitgp.evaluate.objectives import imitation_score, mean_scores
+    from imitgp.program.tree import Program
+
+    if sum((spawn, save is not None, serve)) > 1:
+        raise ImitgpError("inspect: give one of --rerun, --save FILE, --serve")
+    if all_clips and clip is not None:
+        raise ImitgpError("inspect: give --clip NAME or --all, not both")
+    loaded = Program.load(program)
+    source = _dataset_path(program, dict(loaded.provenance), dataset)
+    viewing = spawn or serve or save is not None
+    size = None
+    if resize and loaded.camera and "width" in loaded.camera and "height" in loaded.camera:
+        size = (int(loaded.camera["width"]), int(loaded.camera["height"]))
+
+    recording = url = None
+    with Dataset.open(source) as ds:
+        if not ds.clips:
+            raise DatasetError(f"{source}: holds no clip")
+        names = [c.name for c in ds.clips] if all_clips else [clip or ds.clips[0].name]
+        if viewing:
+            from imitgp.view.rerun_program import log_program, log_summary, open_recording
+
+            recording, url = open_recording(loaded, save=save, spawn=spawn, serve=serve, web_port=web_port,
+                                            grpc_port=grpc_port)
+            if url:
+                info(f"serving the viewer at {url} (Ctrl-C to stop)")
+        scores, errors = [], {}
+        first_frame, start_ns = 0, None
+        for name in names:
+            data = ds.clip(name, size=size)
+            result = run_batched(loaded, clip_context(data), keep=viewing)
+            if not result.valid:
+                errors[name] = result.error or "invalid"
+            if viewing:
+                start_ns = data.stamps_ns[0] if start_ns is None else start_ns
+                score = log_program(loaded, data, result, recording=recording,
+                                    jpeg_quality=jpeg_quality or None, first_frame=first_frame,
+                                    time_offset_s=(data.stamps_ns[0] - start_ns) / 1e9)
+                first_frame += len(data)
+                info(f"{name}: {len(data)} frames logged")
+            else:
+                score = imitation_score(name, data.forward_cmps, data.yaw_degps, result.forward, result.yaw)
+            scores.append(score)
+        mean = mean_scores(scores)
+
+    if viewing:
+        log_summary(loaded, scores, errors=errors, title=f"{program.name} on {source.name}", recording=recording)
+        recording.flush()
+        if serve:
+            import time
+
+            try:
+                while True:
+                    time.sleep(3600)
+            except KeyboardInterrupt:
+                pass
+        recording.disconnect()
+        if save is not None:
+            info(f"wrote {save} ({save.stat().st_size / 1e6:.1f} MB, {first_frame} frames, "
+                 f"{len(scores)} clip{'s' if len(scores) != 1 else ''})")
+        return
+
+    if as_json:
+        print(json.dumps({
+            "program": str(program), "hash": loaded.hash, "dataset": str(source),
+            "clips": [{key: (_plain(v) if isinstance(v, float) else v) for key, v in s.to_json().items()}
+                      | {"error": errors.get(s.clip)} for s in scores],
+            "mean": {key: _plain(v) for key, v in mean.items()},
+        }, indent=2))
+        return
+    print(loaded.pretty())
+    print(f"size {loaded.size} nodes, depth {loaded.depth}, hash {loaded.hash}")
+    print(f"\ndataset {source}")
+    print("F, Y: formula (3); RMSE: per frame; forward in cm/s, yaw in deg/s")
+    header = f"{'clip':<16} {'frames':>7} {'F':>10} {'Y':>10} {'RMSE fwd':>10} {'RMSE yaw':>10}"
+    print(header + "\n" + "-" * len(header))
+    for s in scores:
+        print(f"{s.clip:<16} {s.frames:>7} {_cell(s.F):>10} {_cell(s.Y):>10} {_cell(s.rmse_forward):>10} "
+              f"{_cell(s.rmse_yaw):>10}" + (f"  invalid: {errors[s.clip]}" if s.clip in errors else ""))
+    if len(scores) > 1:
+        print(f"{'mean':<16} {sum(s.frames for s in scores):>7} {_cell(mean['F']):>10} {_cell(mean['Y']):>10} "
+              f"{_cell(mean['rmse_forward']):>10} {_cell(mean['rmse_yaw']):>10}")

@@ -1,0 +1,183 @@
+"""Executors: where fitness evaluations run (this process, a process pool, or Ray).
+
+Every executor holds the clip set in each worker once (read from the dataset when
+the worker starts, or put once in Ray's object store) and evaluates lists of
+programs, returning their :class:`~imitgp.evaluate.fitness.Evaluation` in order.
+Programs travel as their JSON (data, not code). Work is handed out in small
+chunks through a queue, as evaluation times have a heavy tail and fixed splits
+would leave workers idle. Results do not depend on the executor.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+from imitgp.data.reader import Clip, Dataset
+from imitgp.errors import DatasetError, RecipeError
+from imitgp.evaluate.fitness import Evaluation, ImitationFitness
+from imitgp.program.tree import Program
+
+__all__ = ["ClipSet", "load_clips", "make_executor", "SerialExecutor", "ProcessExecutor", "RayExecutor"]
+
+
+@dataclass(frozen=True)
+class ClipSet:
+    """Which clips of which dataset: what every worker loads.
+
+    Attributes
+    ----------
+    path : str
+        The dataset file.
+    train, validation : tuple of str
+        Clip names (names of cut pieces when ``clip_seconds`` > 0).
+    size : (width, height) or None
+        Resize frames to this.
+    clip_seconds : float
+        Cut the stored clips into pieces of this length first (0: as stored).
+    """
+
+    path: str
+    train: tuple[str, ...]
+    validation: tuple[str, ...] = ()
+    size: tuple[int, int] | None = None
+    clip_seconds: float = 0.0
+
+
+def available_clips(ds: Dataset, clip_seconds: float) -> list:
+    """The dataset's clips, or their pieces of ``clip_seconds``."""
+    return ds.cut(seconds=clip_seconds) if clip_seconds > 0 else ds.clips
+
+
+def load_clips(spec: ClipSet) -> tuple[list[Clip], list[Clip]]:
+    """Read the train and validation clips of a clip set."""
+    with Dataset.open(spec.path) as ds:
+        by_name = {c.name: c for c in available_clips(ds, spec.clip_seconds)}
+        missing = [n for n in (*spec.train, *spec.validation) if n not in by_name]
+        if missing:
+            raise DatasetError(f"{spec.path}: no clip named {missing[0]!r}")
+        train = [ds.clip(by_name[n], size=spec.size) for n in spec.train]
+        validation = [ds.clip(by_name[n], size=spec.size) for n in spec.validation]
+    return train, validation
+
+
+class _Fitnesses:
+    """The fitness of the train clips and of the validation clips."""
+
+    def __init__(self, train: list[Clip], validation: list[Clip], cache_bytes: int) -> None:
+        self.train = ImitationFitness(train, cache_bytes=cache_bytes)
+        self.validation = ImitationFitness(validation, cache_bytes=cache_bytes // 4) if validation else None
+
+    def run(self, programs: list[dict], which: str) -> list[dict]:
+        fitness = self.train if which == "train" else self.validation
+        if fitness is None:
+            raise ValueError("no validation clips")
+        return [fitness(Program.from_json(p)).to_json() for p in programs]
+
+
+class SerialExecutor:
+    """Evaluate in this process."""
+
+    workers = 1
+
+    def __init__(self, spec: ClipSet, *, cache_bytes: int = 64 << 20) -> None:
+        self._fitness = _Fitnesses(*load_clips(spec), cache_bytes)
+
+    def evaluate(self, programs: Sequence[Program], which: str = "train") -> list[Evaluation]:
+        return [Evaluation.from_json(e) for e in self._fitness.run([p.to_json() for p in programs], which)]
+
+    def close(self) -> None:
+        pass
+
+
+_WORKER: _Fitnesses | None = None
+
+
+def _init_worker(spec: ClipSet, cache_bytes: int) -> None:
+    global _WORKER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it checkpoints and stops us
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import cv2
+
+    cv2.setNumThreads(1)  # one process per core: no nested threading
+    _WORKER = _Fitnesses(*load_clips(spec), cache_bytes)
+
+
+def _run_chunk(programs: list[dict], which: str) -> list[dict]:
+    assert _WORKER is not None  # set by the initializer
+    return _WORKER.run(programs, which)
+
+
+def _chunks(items: list, workers: int) -> list[list]:
+    size = max(1, len(items) // (workers * 4))
+    return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+class ProcessExecutor:
+    """Evaluate in a pool of worker processes, each holding the clips."""
+
+    def __init__(self, spec: ClipSet, *, workers: int = 0, cache_bytes: int = 64 << 20) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        load_clips(ClipSet(spec.path, spec.train[:1], (), spec.size, spec.clip_seconds))  # fail early here
+        self._pool = ProcessPoolExecutor(self.workers, initializer=_init_worker, initargs=(spec, cache_bytes))
+
+    def evaluate(self, programs: Sequence[Program], which: str = "train") -> list[Evaluation]:
+        payload = [p.to_json() for p in programs]
+        futures = [self._pool.submit(_run_chunk, chunk, which) for chunk in _chunks(payload, self.workers)]
+        out: list[Evaluation] = []
+        for future in futures:
+            out.extend(Evaluation.from_json(e) for e in future.result())
+        return out
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayExecutor:
+    """Evaluate on a Ray cluster (``pip install imitgp[ray]``): the clips are put once in
+    Ray's object store and every actor reads them from there."""
+
+    def __init__(self, spec: ClipSet, *, workers: int = 0, cache_bytes: int = 64 << 20) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise RecipeError("[executor] kind = \"ray\" needs Ray: pip install 'imitgp[ray]'") from None
+        self._ray = ray
+        if not ray.is_initialized():
+            ray.init(num_cpus=workers or None, include_dashboard=False, log_to_driver=False)
+        self.workers = workers or int(ray.cluster_resources().get("CPU", 1))
+        clips_ref = ray.put(load_clips(spec))
+
+        @ray.remote
+        class _Actor:
+            def __init__(self, clips, cache_bytes):
+                self.fitness = _Fitnesses(clips[0], clips[1], cache_bytes)
+
+            def run(self, programs, which):
+                return self.fitness.run(programs, which)
+
+        self._actors = [_Actor.remote(clips_ref, cache_bytes) for _ in range(self.workers)]
+        self._pool = ray.util.ActorPool(self._actors)
+
+    def evaluate(self, programs: Sequence[Program], which: str = "train") -> list[Evaluation]:
+        chunks = _chunks([p.to_json() for p in programs], self.workers)
+        results = self._pool.map(lambda actor, chunk: actor.run.remote(chunk, which), chunks)
+        return [Evaluation.from_json(e) for chunk in results for e in chunk]
+
+    def close(self) -> None:
+        for actor in self._actors:
+            self._ray.kill(actor)
+
+
+def make_executor(kind: str, spec: ClipSet, *, workers: int = 0, cache_bytes: int = 64 << 20):
+    """An executor by name: ``serial``, ``process`` or ``ray``."""
+    if kind == "serial" or (kind == "process" and workers == 1):
+        return SerialExecutor(spec, cache_bytes=cache_bytes)
+    if kind == "process":
+        return ProcessExecutor(spec, workers=workers, cache_bytes=cache_bytes)
+    if kind == "ray":
+        return RayExecutor(spec, workers=workers, cache_bytes=cache_bytes)
+    raise RecipeError(f"[executor] kind {kind!r} is not serial, process or ray")

@@ -1,0 +1,275 @@
+"""Experiment recipes (TOML): what to evolve on, how, and where the run goes.
+
+A recipe has the tables ``[dataset]``, ``[structure]``, ``[evolution]``,
+``[objectives]``, ``[executor]``, ``[output]`` and a list ``[[phases]]``; every key
+has a default (see :data:`SCHEMA`, or ``docs/recipes.md``). Paths inside a recipe
+are relative to the recipe file. Loading checks every key and type and that the
+dataset, grammars and seed programs exist; an error is one line naming the file
+and the key, with a suggestion for a misspelt key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+from imitgp.errors import RecipeError
+
+__all__ = ["SCHEMA", "Recipe", "load_recipe", "to_toml"]
+
+_INT, _FLOAT, _STR, _BOOL = int, float, str, bool
+
+
+@dataclass(frozen=True)
+class Key:
+    kind: Any  # a type, or ("list", type)
+    default: Any
+    doc: str
+    choices: tuple = ()
+    minimum: float | None = None
+
+
+def _list(of: type) -> tuple:
+    return ("list", of)
+
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "": {
+        "name": Key(_STR, "", "Name of the experiment (default: the file name)."),
+        "description": Key(_STR, "", "What the experiment is for."),
+    },
+    "dataset": {
+        "path": Key(_STR, "", "The dataset file (.mcap), relative to the recipe."),
+        "clips": Key(_list(str), [], "Clip names to use (empty: all)."),
+        "clip_seconds": Key(_FLOAT, 0.0, "Cut clips into pieces of this length, s (0: as stored).",
+                            minimum=0.0),
+        "validation": Key(_FLOAT, 0.0, "Fraction of the clips held out for validation (every k-th clip).",
+                          minimum=0.0),
+        "validation_clips": Key(_list(str), [], "Explicit validation clips (instead of a fraction)."),
+        "size": Key(_list(int), [], "Resize frames to [width, height] (empty: as stored)."),
+    },
+    "structure": {
+        "kind": Key(_STR, "command", "Controller structure.", choices=("command", "free", "restricted")),
+        "grammar": Key(_STR, "", "Grammar of the command tree (file, relative to the recipe; default "
+                                 "by structure)."),
+        "detection_grammar": Key(_STR, "", "Grammar of the detection tree (restricted only)."),
+        "max_depth": Key(_INT, 8, "Depth bound of every tree (primitive nodes).", minimum=2),
+        "max_size": Key(_INT, 40, "Size bound of every tree (nodes).", minimum=2),
+        "seeds": Key(_list(str), [], "Program files injected into the first population."),
+    },
+    "evolution": {
+        "islands": Key(_INT, 4, "Number of islands (ring).", minimum=1),
+        "population": Key(_INT, 100, "Individuals per island.", minimum=4),
+        "generations": Key(_INT, 100, "Generations (when [[phases]] give none).", minimum=0),
+        "crossover": Key(_FLOAT, 0.8, "Crossover rate.", minimum=0.0),
+        "mutation": Key(_FLOAT, 0.01, "Mutation probability per non-terminal node.", minimum=0.0),
+        "migration_interval": Key(_INT, 10, "Generations between migrations.", minimum=1),
+        "migrants": Key(_INT, 5, "Migrants sent to the next island.", minimum=0),
+        "seed": Key(_INT, 1, "Random seed: the same recipe and seed give the same run."),
+    },
+    "objectives": {
+        "size": Key(_BOOL, False, "Add program size as a third objective (against bloat)."),
+        "select": Key(_STR, "Y", "best.json: the front's lowest Y, lowest F, or lowest F + Y.",
+                      choices=("Y", "F", "sum")),
+        "early_stopping": Key(_INT, 0, "Stop when the front's best validation score has not improved "
+                                       "for this many generations (0: never).", minimum=0),
+    },
+    "executor": {
+        "kind": Key(_STR, "process", "Where evaluations run.", choices=("serial", "process", "ray")),
+        "workers": Key(_INT, 0, "Worker processes (0: all cores).", minimum=0),
+        "cache_mb": Key(_INT, 64, "Subtree cache per worker, MB.", minimum=0),
+    },
+    "output": {
+        "dir": Key(_STR, "", "Run directory (default: runs/<name>), relative to the current directory."),
+    },
+}
+PHASE_KEYS: dict[str, Key] = {
+    "evaluation": Key(_STR, "imitation", "Evaluation of the phase.", choices=("imitation",)),
+    "generations": Key(_INT, 0, "Generations of the phase.", minimum=0),
+}
+
+
+def _type_name(kind: Any) -> str:
+    if isinstance(kind, tuple):
+        return f"a list of {_type_name(kind[1])}s"
+    return {int: "an integer", float: "a number", str: "a string", bool: "true or false"}[kind]
+
+
+def _check_value(where: str, key: str, spec: Key, value: Any) -> Any:
+    kind = spec.kind
+    if isinstance(kind, tuple):
+        if not isinstance(value, list) or not all(_is(kind[1], v) for v in value):
+            raise RecipeError(f"{where} {key} must be {_type_name(kind)}, got {value!r}")
+        return list(value)
+    if not _is(kind, value):
+        raise RecipeError(f"{where} {key} must be {_type_name(kind)}, got {value!r}")
+    value = float(value) if kind is float else value
+    if spec.choices and value not in spec.choices:
+        raise RecipeError(f"{where} {key} must be one of {', '.join(spec.choices)}, got {value!r}")
+    if spec.minimum is not None and value < spec.minimum:
+        raise RecipeError(f"{where} {key} must be at least {spec.minimum:g}, got {value!r}")
+    return value
+
+
+def _is(kind: type, value: Any) -> bool:
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def _unknown(where: str, key: str, known: list[str]) -> RecipeError:
+    close = difflib.get_close_matches(key, known, n=1)
+    hint = f"; did you mean {close[0]}?" if close else f" (keys: {', '.join(known)})"
+    return RecipeError(f"{where} {key} is not a key{hint}")
+
+
+class Recipe:
+    """A checked recipe: ``recipe.evolution.islands`` etc.; paths resolved.
+
+    Attributes
+    ----------
+    path : Path
+        The recipe file.
+    data : dict
+        Every table with every key (defaults filled in), as written to the run.
+    phases : list of SimpleNamespace
+        Each with ``evaluation`` and ``generations``.
+    """
+
+    def __init__(self, path: Path, data: dict[str, Any]) -> None:
+        self.path = path
+        self.data = data
+        for section in SCHEMA:
+            if section:
+                setattr(self, section, SimpleNamespace(**data[section]))
+        self.name: str = data["name"]
+        self.description: str = data["description"]
+        self.phases = [SimpleNamespace(**p) for p in data["phases"]]
+
+    def resolve(self, relative: str) -> Path:
+        """A path of the recipe, relative to the recipe file."""
+        path = Path(relative).expanduser()
+        return path if path.is_absolute() else (self.path.parent / path).resolve()
+
+    @property
+    def total_generations(self) -> int:
+        return sum(p.generations for p in self.phases)
+
+    def phase_of(self, generation: int) -> int:
+        """The phase index of a generation (1-based generations; 0 is the initial population)."""
+        end = 0
+        for index, phase in enumerate(self.phases):
+            end += phase.generations
+            if generation <= end:
+                return index
+        return len(self.phases) - 1
+
+
+def load_recipe(path: str | os.PathLike, overrides: dict[str, dict[str, Any]] | None = None) -> Recipe:
+    """Read and check a recipe; ``overrides`` (``{"evolution": {"seed": 3}}``) win over the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecipeError(f"{path}: no such recipe file")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise RecipeError(f"recipe {path.name}: not valid TOML ({error})") from None
+    for section, values in (overrides or {}).items():
+        raw.setdefault(section, {}).update(values)
+    where_file = f"recipe {path.name}:"
+    tables = [s for s in SCHEMA if s] + ["phases"]
+    data: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key in SCHEMA[""]:
+            data[key] = _check_value(where_file, key, SCHEMA[""][key], value)
+        elif key not in tables:
+            raise _unknown(where_file, key, list(SCHEMA[""]) + tables)
+    data.setdefault("name", path.stem)
+    data["name"] = data["name"] or path.stem
+    data.setdefault("description", "")
+    for section in tables[:-1]:
+        given = raw.get(section, {})
+        if not isinstance(given, dict):
+            raise RecipeError(f"{where_file} [{section}] must be a table")
+        where = f"{where_file} [{section}]"
+        for key in given:
+            if key not in SCHEMA[section]:
+                raise _unknown(where, key, list(SCHEMA[section]))
+        data[section] = {key: _check_value(where, key, spec, given[key]) if key in given else
+                         (list(spec.default) if isinstance(spec.default, list) else spec.default)
+                         for key, spec in SCHEMA[section].items()}
+    data["phases"] = _phases(raw.get("phases"), where_file, data["evolution"]["generations"])
+    recipe = Recipe(path.resolve(), data)
+    _check_files(recipe, where_file)
+    return recipe
+
+
+def _phases(raw: Any, where: str, generations: int) -> list[dict]:
+    if raw is None:
+        return [{"evaluation": "imitation", "generations": generations}]
+    if not isinstance(raw, list) or not raw or not all(isinstance(p, dict) for p in raw):
+        raise RecipeError(f"{where} phases must be one or more [[phases]] tables")
+    phases = []
+    for i, phase in enumerate(raw):
+        here = f"{where} [[phases]] {i + 1}"
+        for key in phase:
+            if key not in PHASE_KEYS:
+                raise _unknown(here, key, list(PHASE_KEYS))
+        if phase.get("evaluation", "imitation") != "imitation":
+            raise RecipeError(f"{here} evaluation {phase['evaluation']!r}: only imitation is available "
+                              "in this version (goal reaching in the simulator comes with its evaluation)")
+        phases.append({key: _check_value(here, key, spec, phase[key]) if key in phase else spec.default
+                       for key, spec in PHASE_KEYS.items()})
+        if "generations" not in phase:
+            phases[-1]["generations"] = generations
+    return phases
+
+
+def _check_files(recipe: Recipe, where: str) -> None:
+    if not recipe.dataset.path:
+        raise RecipeError(f"{where} [dataset] path is required")
+    dataset = recipe.resolve(recipe.dataset.path)
+    if not dataset.is_file():
+        raise RecipeError(f"{where} [dataset] path: {dataset} does not exist")
+    if recipe.dataset.size and len(recipe.dataset.size) != 2:
+        raise RecipeError(f"{where} [dataset] size must be [width, height], got {recipe.dataset.size}")
+    if not 0.0 <= recipe.dataset.validation < 1.0:
+        raise RecipeError(f"{where} [dataset] validation must be a fraction in [0, 1), got "
+                          f"{recipe.dataset.validation}")
+    for key in ("grammar", "detection_grammar"):
+        value = getattr(recipe.structure, key)
+        if value and not recipe.resolve(value).is_file():
+            raise RecipeError(f"{where} [structure] {key}: {recipe.resolve(value)} does not exist")
+    for seed in recipe.structure.seeds:
+        if not recipe.resolve(seed).is_file():
+            raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist")
+    if recipe.evolution.crossover > 1 or recipe.evolution.mutation > 1:
+        raise RecipeError(f"{where} [evolution] crossover and mutation are probabilities (at most 1)")
+
+
+def to_toml(data: dict[str, Any]) -> str:
+    """The resolved recipe as TOML (scalars, lists of scalars, tables, the phases list)."""
+    def scalar(value: Any) -> str:
+        if isinstance(value, bool):
+            return "true" if value else "false"
+        if isinstance(value, (int, float)):
+            return repr(value)
+        if isinstance(value, list):
+            return "[" + ", ".join(scalar(v) for v in value) + "]"
+        return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    lines = [f"{k} = {scalar(v)}" for k, v in data.items() if not isinstance(v, (dict, list)) or
+             (isinstance(v, list) and k != "phases")]
+    for section, values in data.items():
+        if isinstance(values, dict):
+            lines += ["", f"[{section}]"] + [f"{k} = {scalar(v)}" for k, v in values.items()]
+    for phase in data.get("phases", []):
+        lines += ["", "[[phases]]"] + [f"{k} = {scalar(v)}" for k, v in phase.items()]
+    return "\n".join(lines) + "\n"

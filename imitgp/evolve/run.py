@@ -1,0 +1,484 @@
+"""Running an experiment: from a recipe to a run directory, with checkpoints and resume.
+
+The run directory (DESIGN.md "Run directory"):
+
+``recipe.toml``
+    the recipe with every default filled in and paths made absolute;
+``run.json``
+    versions, seed, dataset fingerprint, clips, status, timings;
+``history.parquet``
+    one row per evaluated individual (``set = train``) and per front member scored
+    on the validation clips (``set = validation``): generation, island, phase,
+    objectives, RMSE, size, depth, rank, program hash, evaluation seconds, error;
+``checkpoint.json``
+    the state after the last complete generation, written atomically (no pickle);
+``front.json``
+    the non-dominated programs of all islands with their objectives;
+``best.json``
+    the selected controller (by default the front's lowest Y), a program file
+    that ``inspect``, ``eval`` and ``drive`` read.
+
+``--resume`` continues from the checkpoint and ends with the same front as an
+uninterrupted run with the same seed (the engine's randomness depends only on the
+seed, the generation and the island).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imitgp import __version__
+from imitgp.data.reader import Dataset
+from imitgp.errors import ImitgpError, ProgramError, RecipeError, RunInterrupted
+from imitgp.evaluate.executor import ClipSet, available_clips, make_executor
+from imitgp.evaluate.fitness import Evaluation
+from imitgp.evolve import engine
+from imitgp.evolve.recipe import Recipe, load_recipe, to_toml
+from imitgp.program.grammar import GRAMMAR_DIR, Grammar, load_grammar
+from imitgp.program.operators import Limits, annotate_program
+from imitgp.program.tree import Program
+
+__all__ = ["RunInterrupted", "GenerationReport", "prepare", "evolve", "load_front"]
+
+CHECKPOINT_FORMAT = "imitgp-checkpoint"
+CHECKPOINT_VERSION = 1
+DEFAULT_GRAMMARS = {
+    "command": {"command": "command"},
+    "free": {"command": "free"},
+    "restricted": {"command": "restricted-command", "detection": "restricted-detection"},
+}
+HISTORY_COLUMNS = ["generation", "island", "phase", "set", "hash", "F", "Y", "rmse_forward", "rmse_yaw",
+                   "size", "depth", "rank", "seconds", "error"]
+
+
+@dataclass
+class GenerationReport:
+    """What the progress display shows after each generation."""
+
+    generation: int
+    generations: int
+    phase: int
+    best: list[tuple[float, float]]  # per island: best F, best Y
+    evaluations: int
+    evaluations_per_s: float
+    seconds_left: float
+    front_size: int
+    validation: float | None
+    migrated: bool
+
+
+@dataclass
+class Plan:
+    """A recipe resolved into what the run needs."""
+
+    recipe: Recipe
+    grammars: dict[str, Grammar]
+    clips: ClipSet
+    seeds: list[Program]
+    config: engine.EvolutionConfig
+    camera: dict
+
+
+def _grammars(recipe: Recipe) -> dict[str, Grammar]:
+    kind = recipe.structure.kind
+    names = dict(DEFAULT_GRAMMARS[kind])
+    if recipe.structure.grammar:
+        names["command"] = str(recipe.resolve(recipe.structure.grammar))
+    if recipe.structure.detection_grammar:
+        names["detection"] = str(recipe.resolve(recipe.structure.detection_grammar))
+    grammars = {tree: load_grammar(name if Path(name).suffix else GRAMMAR_DIR / f"{name}.toml")
+                for tree, name in names.items()}
+    for grammar in grammars.values():
+        grammar.check_depth(recipe.structure.max_depth)
+    return grammars
+
+
+def _split(names: list[str], recipe: Recipe) -> tuple[list[str], list[str]]:
+    if recipe.dataset.validation_clips:
+        missing = [n for n in recipe.dataset.validation_clips if n not in names]
+        if missing:
+            raise RecipeError(f"recipe {recipe.path.name}: [dataset] validation_clips: no clip {missing[0]!r}")
+        validation = list(recipe.dataset.validation_clips)
+    elif recipe.dataset.validation > 0:
+        count = max(1, round(recipe.dataset.validation * len(names)))
+        picks = np.unique(np.linspace(0, len(names) - 1, count + 2)[1:-1].round().astype(int))
+        validation = [names[k] for k in picks]
+    else:
+        validation = []
+    train = [n for n in names if n not in validation]
+    if not train:
+        raise RecipeError(f"recipe {recipe.path.name}: [dataset] leaves no training clip")
+    return train, validation
+
+
+def prepare(recipe: Recipe) -> Plan:
+    """Resolve grammars, clips, seeds and the engine's configuration (checking everything)."""
+    grammars = _grammars(recipe)
+    path = recipe.resolve(recipe.dataset.path)
+    with Dataset.open(path) as ds:
+        infos = available_clips(ds, recipe.dataset.clip_seconds)
+        names = [c.name for c in infos]
+        if recipe.dataset.clips:
+            unknown = [n for n in recipe.dataset.clips if n not in names]
+            if unknown:
+                raise RecipeError(f"recipe {recipe.path.name}: [dataset] clips: no clip {unknown[0]!r} in "
+                                  f"{path.name} (it has {', '.join(names[:8])}{' ...' if len(names) > 8 else ''})")
+            names = list(recipe.dataset.clips)
+        size = tuple(recipe.dataset.size) if recipe.dataset.size else None
+        first = ds.clip(names[0], size=size)
+    train, validation = _split(names, recipe)
+    seeds = []
+    for seed_file in recipe.structure.seeds:
+        try:
+            seeds.append(annotate_program(Program.load(recipe.resolve(seed_file)), grammars))
+        except ProgramError as error:
+            raise RecipeError(f"recipe {recipe.path.name}: [structure] seeds: {error}") from None
+        if seeds[-1].structure != recipe.structure.kind:
+            raise RecipeError(f"recipe {recipe.path.name}: [structure] seeds: {seed_file} is a "
+                              f"{seeds[-1].structure} program, the recipe evolves {recipe.structure.kind}")
+    ev = recipe.evolution
+    config = engine.EvolutionConfig(
+        structure=recipe.structure.kind, islands=ev.islands, population=ev.population, crossover=ev.crossover,
+        mutation=ev.mutation, migration_interval=ev.migration_interval, migrants=min(ev.migrants, ev.population),
+        seed=ev.seed, size_objective=recipe.objectives.size,
+        limits=Limits(recipe.structure.max_depth, recipe.structure.max_size))
+    clips = ClipSet(str(path), tuple(train), tuple(validation), size, recipe.dataset.clip_seconds)
+    return Plan(recipe, grammars, clips, seeds, config, first.camera.to_dict())
+
+
+def _fingerprint(path: str) -> str:
+    digest = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_json(path: Path, data) -> None:
+    partial = path.with_name(path.name + ".part")
+    partial.write_text(json.dumps(data, indent=1))
+    os.replace(partial, path)
+
+
+def _resolved_data(recipe: Recipe) -> dict:
+    data = json.loads(json.dumps(recipe.data))
+    data["dataset"]["path"] = str(recipe.resolve(recipe.dataset.path))
+    for key in ("grammar", "detection_grammar"):
+        if data["structure"][key]:
+            data["structure"][key] = str(recipe.resolve(data["structure"][key]))
+    data["structure"]["seeds"] = [str(recipe.resolve(s)) for s in data["structure"]["seeds"]]
+    return data
+
+
+def default_run_dir(recipe: Recipe) -> Path:
+    """``runs/<name>``, or ``runs/<name>-2``... when taken."""
+    base = Path(recipe.output.dir) if recipe.output.dir else Path("runs") / recipe.name
+    candidate, k = base, 2
+    while candidate.exists() and any(candidate.iterdir()):
+        candidate, k = base.with_name(f"{base.name}-{k}"), k + 1
+    return candidate
+
+
+class _History:
+    """History rows, written whole to ``history.parquet`` after each generation (atomically)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.rows: dict[str, list] = {c: [] for c in HISTORY_COLUMNS}
+
+    def load(self, up_to_generation: int) -> None:
+        import pyarrow.parquet as pq
+
+        if not self.path.exists():
+            return
+        table = pq.read_table(self.path).to_pydict()
+        keep = [i for i, g in enumerate(table["generation"]) if g <= up_to_generation]
+        self.rows = {c: [table[c][i] for i in keep] for c in HISTORY_COLUMNS}
+
+    def add(self, generation: int, island: int, phase: int, which: str, program: Program,
+            evaluation: Evaluation, rank: int) -> None:
+        values = [generation, island, phase, which, program.hash, evaluation.F, evaluation.Y,
+                  evaluation.rmse_forward, evaluation.rmse_yaw, program.size, program.depth, rank,
+                  evaluation.seconds, evaluation.error]
+        for column, value in zip(HISTORY_COLUMNS, values):
+            self.rows[column].append(value)
+
+    def write(self) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        schema = pa.schema([("generation", pa.int32()), ("island", pa.int16()), ("phase", pa.int16()),
+                            ("set", pa.string()), ("hash", pa.string()), ("F", pa.float64()),
+                            ("Y", pa.float64()), ("rmse_forward", pa.float64()), ("rmse_yaw", pa.float64()),
+                            ("size", pa.int32()), ("depth", pa.int16()), ("rank", pa.int32()),
+                            ("seconds", pa.float64()), ("error", pa.string())])
+        partial = self.path.with_name(self.path.name + ".part")
+        pq.write_table(pa.table(self.rows, schema=schema), partial)
+        os.replace(partial, self.path)
+
+
+def _checkpoint(state: engine.EvolutionState, validation: dict, path: Path) -> None:
+    _write_json(path, {
+        "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+        "generation": state.generation,
+        "islands": [{"programs": [p.to_json() for p in island.programs],
+                     "objectives": island.objectives.tolist()} for island in state.islands],
+        "archive": state.archive, "validation": validation,
+        "best_validation": state.best_validation, "stale": state.stale,
+    })
+
+
+def _restore(path: Path) -> tuple[engine.EvolutionState, dict]:
+    if not path.is_file():
+        raise RecipeError(f"{path.parent}: no checkpoint.json to resume from")
+    try:
+        data = json.loads(path.read_text())
+        if data.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError("not a checkpoint")
+        islands = [engine.Island([Program.from_json(p) for p in i["programs"]],
+                                 np.asarray(i["objectives"], np.float64)) for i in data["islands"]]
+        state = engine.EvolutionState(int(data["generation"]), islands, data["archive"],
+                                      float(data["best_validation"]), int(data["stale"]))
+        return state, data["validation"]
+    except (ValueError, KeyError, TypeError, ImitgpError) as error:
+        raise RecipeError(f"{path}: the checkpoint is damaged ({error})") from None
+
+
+def _evaluate_new(programs: list[Program], executor, state: engine.EvolutionState,
+                  config: engine.EvolutionConfig) -> dict[str, Evaluation]:
+    """Evaluate the programs not in the archive yet (each distinct one once)."""
+    todo: dict[str, Program] = {}
+    for p in programs:
+        if p.hash not in state.archive and p.hash not in todo:
+            todo[p.hash] = p
+    results = executor.evaluate(list(todo.values())) if todo else []
+    out = {}
+    for (key, program), result in zip(todo.items(), results):
+        state.archive[key] = engine.objective_vector(result.F, result.Y, program.size, config)
+        out[key] = result
+    return out
+
+
+def _ranks(objectives: np.ndarray) -> np.ndarray:
+    from imitgp.evolve import nsga2
+
+    return nsga2.non_dominated_sort(objectives)
+
+
+def _select(front: list[tuple[Program, np.ndarray]], criterion: str) -> tuple[Program, np.ndarray]:
+    column = {"F": lambda v: v[0], "Y": lambda v: v[1], "sum": lambda v: v[0] + v[1]}[criterion]
+    return min(front, key=lambda item: (column(item[1]), item[0].size, item[0].hash))
+
+
+def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = None, seed: int | None = None,
+           workers: int | None = None, resume: str | os.PathLike | None = None,
+           progress: Callable[[GenerationReport], None] | None = None) -> Path:
+    """Run (or resume) an experiment; returns the run directory.
+
+    Raises
+    ------
+    RecipeError, DatasetError, GrammarError
+        For a bad recipe or its files (before anything runs).
+    RunInterrupted
+        On Ctrl-C, after the checkpoint of the last complete generation.
+    """
+    overrides: dict = {}
+    if seed is not None:
+        overrides.setdefault("evolution", {})["seed"] = seed
+    if workers is not None:
+        overrides.setdefault("executor", {})["workers"] = workers
+    recipe = load_recipe(recipe_path, overrides)
+    plan = prepare(recipe)
+    resolved = _resolved_data(recipe)
+    if resume is not None:
+        run_dir = Path(resume)
+        stored = run_dir / "recipe.toml"
+        if not stored.is_file():
+            raise RecipeError(f"{run_dir}: not a run directory (no recipe.toml)")
+        import tomllib
+
+        before = tomllib.loads(stored.read_text())
+        for data in (before, resolved):
+            data.get("executor", {}).pop("workers", None)
+            data.get("output", {}).pop("dir", None)
+        if before != json.loads(json.dumps(resolved)):
+            raise RecipeError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
+                              "resume with the same ones")
+        state, validation_scores = _restore(run_dir / "checkpoint.json")
+    else:
+        run_dir = Path(out) if out is not None else default_run_dir(recipe)
+        if run_dir.exists() and any(run_dir.iterdir()):
+            raise RecipeError(f"{run_dir}: exists and is not empty; choose another --out, or --resume it")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "recipe.toml").write_text(to_toml(_resolved_data(recipe)))
+        state, validation_scores = None, {}
+    history = _History(run_dir / "history.parquet")
+    run_info = {
+        "imitgp": __version__, "recipe": str(recipe.path), "name": recipe.name, "seed": plan.config.seed,
+        "dataset": plan.clips.path, "dataset_blake2": _fingerprint(plan.clips.path),
+        "train_clips": list(plan.clips.train), "validation_clips": list(plan.clips.validation),
+        "camera": plan.camera, "status": "running", "started": time.time(),
+    }
+    if resume is not None and (run_dir / "run.json").is_file():
+        run_info = {**json.loads((run_dir / "run.json").read_text()), "status": "running",
+                    "resumed": time.time()}
+        history.load(state.generation)
+    _write_json(run_dir / "run.json", run_info)
+    executor = make_executor(recipe.executor.kind, plan.clips, workers=recipe.executor.workers,
+                             cache_bytes=recipe.executor.cache_mb << 20)
+    try:
+        state, validation_scores = _loop(plan, executor, state, validation_scores, history, run_dir, progress)
+    except KeyboardInterrupt:
+        run_info["status"] = "interrupted"
+        _write_json(run_dir / "run.json", run_info)
+        raise RunInterrupted(f"interrupted; the checkpoint holds generation {_last_generation(run_dir)}: "
+                             f"continue with: imitgp evolve {recipe_path} --resume {run_dir}") from None
+    finally:
+        executor.close()
+    _finish(plan, state, validation_scores, run_dir)
+    run_info.update(status="finished", finished=time.time(), generations=state.generation,
+                    evaluations=len(state.archive))
+    _write_json(run_dir / "run.json", run_info)
+    return run_dir
+
+
+def _last_generation(run_dir: Path) -> int | str:
+    try:
+        return json.loads((run_dir / "checkpoint.json").read_text())["generation"]
+    except (OSError, ValueError, KeyError):
+        return "none"
+
+
+def _loop(plan: Plan, executor, state, validation_scores: dict, history: _History, run_dir: Path,
+          progress) -> tuple[engine.EvolutionState, dict]:
+    config, recipe = plan.config, plan.recipe
+    total = recipe.total_generations
+    started, evaluated = time.perf_counter(), 0
+    if state is None:
+        islands = engine.initial_population(config, plan.grammars, plan.seeds)
+        state = engine.EvolutionState(0, [])
+        results = _evaluate_new([p for island in islands for p in island], executor, state, config)
+        evaluated += len(results)
+        for i, programs in enumerate(islands):
+            objectives = np.asarray([state.archive[p.hash] for p in programs], np.float64)
+            state.islands.append(engine.Island(programs, objectives))
+            ranks = _ranks(objectives)
+            for program, rank in zip(programs, ranks):
+                if program.hash in results:
+                    history.add(0, i, 0, "train", program, results.pop(program.hash), int(rank))
+        _validate(plan, executor, state, validation_scores, history, 0)
+        _save(state, validation_scores, history, run_dir, plan)
+        _report(progress, state, plan, evaluated, started, False)
+    while state.generation < total:
+        offspring = engine.breed(state, config, plan.grammars)
+        results = _evaluate_new([p for children in offspring for p in children], executor, state, config)
+        evaluated += len(results)
+        generation, phase = state.generation + 1, recipe.phase_of(state.generation + 1)
+        for i, children in enumerate(offspring):
+            combined = np.vstack([state.islands[i].objectives, [state.archive[c.hash] for c in children]])
+            ranks = _ranks(combined)[len(state.islands[i].programs):]
+            for child, rank in zip(children, ranks):
+                if child.hash in results:
+                    history.add(generation, i, phase, "train", child, results.pop(child.hash), int(rank))
+        engine.survive(state, offspring, config)
+        migrated = engine.migrate(state, config)
+        _validate(plan, executor, state, validation_scores, history, phase)
+        _save(state, validation_scores, history, run_dir, plan)
+        _report(progress, state, plan, evaluated, started, migrated)
+        patience = recipe.objectives.early_stopping
+        if patience and state.stale >= patience:
+            break
+    return state, validation_scores
+
+
+def _validate(plan: Plan, executor, state, scores: dict, history: _History, phase: int) -> None:
+    """Score the front on the validation clips; track the best for early stopping."""
+    if not plan.clips.validation:
+        return
+    front = engine.front_of(state)
+    todo = [p for p, _ in front if p.hash not in scores]
+    for program, result in zip(todo, executor.evaluate(todo, "validation") if todo else []):
+        scores[program.hash] = [result.F, result.Y]
+        history.add(state.generation, -1, phase, "validation", program, result, 0)
+    column = {"F": 0, "Y": 1, "sum": None}[plan.recipe.objectives.select]
+    values = [scores[p.hash] for p, _ in front]
+    best = min((v[0] + v[1] if column is None else v[column] for v in values), default=math.inf)
+    best = best if math.isfinite(best) else math.inf
+    if best < state.best_validation - 1e-9:
+        state.best_validation, state.stale = best, 0
+    else:
+        state.stale += 1
+
+
+def _save(state, validation_scores, history: _History, run_dir: Path, plan: Plan) -> None:
+    history.write()  # first: on resume, history rows past the checkpoint are dropped
+    _checkpoint(state, validation_scores, run_dir / "checkpoint.json")
+    _write_front(plan, state, validation_scores, run_dir)
+
+
+def _program_record(plan: Plan, program: Program, values, validation: list | None, generation: int,
+                    run_dir: Path) -> Program:
+    objectives = {"F": float(values[0]), "Y": float(values[1]), "size": program.size}
+    if validation is not None:
+        objectives["validation"] = {"F": validation[0], "Y": validation[1]}
+    provenance = {"run": str(run_dir.resolve()), "recipe": str(plan.recipe.path), "generation": generation,
+                  "seed": plan.config.seed, "dataset": plan.clips.path, "train_clips": list(plan.clips.train),
+                  "validation_clips": list(plan.clips.validation), "hash": program.hash,
+                  "clip_size": list(plan.clips.size) if plan.clips.size else None,
+                  "clip_seconds": plan.clips.clip_seconds}
+    return Program(program.structure, program.trees, program.params,
+                   program.grammar or plan.grammars["command"].name, plan.camera, objectives, provenance)
+
+
+def _write_front(plan: Plan, state, validation_scores: dict, run_dir: Path) -> list:
+    front = engine.front_of(state)
+    records = [_program_record(plan, p, v, validation_scores.get(p.hash), state.generation, run_dir).to_json()
+               for p, v in sorted(front, key=lambda item: tuple(item[1]))]
+    _write_json(run_dir / "front.json", {"generation": state.generation, "programs": records})
+    return front
+
+
+def _finish(plan: Plan, state, validation_scores: dict, run_dir: Path) -> None:
+    front = engine.front_of(state)
+    if not front:
+        raise RecipeError(f"{run_dir}: every program failed to evaluate; see history.parquet's error column")
+    best, values = _select(front, plan.recipe.objectives.select)
+    _program_record(plan, best, values, validation_scores.get(best.hash), state.generation,
+                    run_dir).save(run_dir / "best.json")
+
+
+def _report(progress, state, plan: Plan, evaluated: int, started: float, migrated: bool) -> None:
+    if progress is None:
+        return
+    elapsed = time.perf_counter() - started
+    total = plan.recipe.total_generations
+    done = max(state.generation, 1)
+    best = []
+    for island in state.islands:
+        finite = island.objectives[np.isfinite(island.objectives).all(axis=1)]
+        best.append((float(finite[:, 0].min()), float(finite[:, 1].min())) if len(finite) else
+                    (math.nan, math.nan))
+    left = elapsed / done * (total - state.generation) if state.generation else math.nan
+    progress(GenerationReport(state.generation, total, plan.recipe.phase_of(state.generation), best,
+                              len(state.archive), evaluated / elapsed if elapsed > 0 else 0.0, left,
+                              len(engine.front_of(state)),
+                              state.best_validation if math.isfinite(state.best_validation) else None,
+                              migrated))
+
+
+def load_front(run_dir: str | os.PathLike) -> list[Program]:
+    """The programs of a run's ``front.json``."""
+    path = Path(run_dir) / "front.json"
+    if not path.is_file():
+        raise RecipeError(f"{run_dir}: no front.json (not a run directory, or the run has not started)")
+    return [Program.from_json(p, f"{path}: program {i}") for i, p in enumerate(json.loads(path.read_text())["programs"])]
+

@@ -1,0 +1,202 @@
+"""Whigham's CFG-GP operators: generation, crossover and mutation driven by a grammar.
+
+- Generation derives a tree from a non-terminal, choosing among the rules that fit
+  in the remaining depth with their probabilities renormalised (Whigham 1995).
+- Crossover swaps two subtrees rooted at the same non-terminal of the same tree
+  (the ``symbol`` every generated node remembers).
+- Mutation regenerates a subtree from its non-terminal, each node with the given
+  probability (the paper: 0.01 per non-terminal node).
+
+Offspring past the size or depth limit are replaced by their parent. Every random
+decision comes from the generator passed in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from imitgp.errors import ProgramError
+from imitgp.program.grammar import Grammar, Rule
+from imitgp.program.tree import GOAL_PARAMS, STRUCTURES, Node, Program
+
+__all__ = ["Limits", "generate", "generate_program", "annotate", "annotate_program", "crossover", "mutate"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Depth and size bounds of every tree (depth counts primitive nodes)."""
+
+    max_depth: int = 8
+    max_size: int = 40
+
+
+def _choose(rules: list[Rule], rng: np.random.Generator) -> Rule:
+    weights = np.array([r.p for r in rules])
+    return rules[int(rng.choice(len(rules), p=weights / weights.sum()))]
+
+
+def generate(grammar: Grammar, rng: np.random.Generator, *, max_depth: int, symbol: str | None = None) -> Node:
+    """Derive a random tree from ``symbol`` (default: the start) within ``max_depth``."""
+    symbol = symbol or grammar.start
+    fitting = [r for r in grammar.rules[symbol] if grammar.rule_depth(r) <= max_depth]
+    if not fitting:
+        raise ProgramError(f"{grammar.source}: {symbol} cannot be derived within depth {max_depth} "
+                           f"(it needs {grammar.min_depth(symbol)})")
+    rule = _choose(fitting, rng)
+    if rule.form == "chain":
+        return generate(grammar, rng, max_depth=max_depth, symbol=rule.name)
+    if rule.form == "class":
+        spec = grammar.primitives_of(rule)
+        names = [s.name for s, _ in spec]
+        weights = np.array([p for _, p in spec])
+        op = names[int(rng.choice(len(names), p=weights / weights.sum()))]
+    else:
+        op = rule.name
+    from imitgp.vision.registry import get
+
+    params = get(op).sample_params(rng)
+    children = tuple(generate(grammar, rng, max_depth=max_depth - 1, symbol=arg) for arg in rule.args)
+    return Node(op, params, children, symbol)
+
+
+def generate_program(structure: str, grammars: Mapping[str, Grammar], rng: np.random.Generator, *,
+                     limits: Limits = Limits()) -> Program:
+    """A random program of a structure: one tree per grammar, plus go-to-goal parameters."""
+    trees = {name: _generate_limited(grammars[name], rng, limits) for name in STRUCTURES[structure]}
+    params = {name: spec.sample(rng) for name, spec in GOAL_PARAMS.items()} if structure == "restricted" else {}
+    return Program(structure, trees, params, grammar=grammars["command"].name)
+
+
+def _generate_limited(grammar: Grammar, rng: np.random.Generator, limits: Limits) -> Node:
+    for _ in range(100):
+        tree = generate(grammar, rng, max_depth=limits.max_depth)
+        if tree.size <= limits.max_size:
+            return tree
+    return tree  # pragma: no cover - the probabilities of Table 2 give small trees
+
+
+# -- symbols of hand-made programs ---------------------------------------------------------
+
+def annotate(tree: Node, grammar: Grammar, symbol: str | None = None, where: str = "tree") -> Node:
+    """Give every node of a hand-made tree the non-terminal it derives from.
+
+    Raises ProgramError when the grammar cannot derive the tree (a seed program
+    from another grammar).
+    """
+    symbol = symbol or grammar.start
+    for rule in grammar.rules[symbol]:
+        if rule.form == "chain":
+            try:
+                return annotate(tree, grammar, rule.name, where)
+            except ProgramError:
+                continue
+        ops = [s.name for s, _ in grammar.primitives_of(rule)]
+        if tree.op in ops and len(rule.args) == len(tree.children):
+            children = tuple(annotate(child, grammar, arg, f"{where}/{tree.op}")
+                             for child, arg in zip(tree.children, rule.args))
+            return Node(tree.op, tree.params, children, symbol)
+    raise ProgramError(f"{where}: {tree.op} cannot be derived from {symbol} in grammar {grammar.name}")
+
+
+def annotate_program(program: Program, grammars: Mapping[str, Grammar]) -> Program:
+    trees = {name: annotate(tree, grammars[name], where=name) for name, tree in program.trees.items()}
+    return Program(program.structure, trees, program.params, program.grammar or grammars["command"].name,
+                   program.camera, program.objectives, program.provenance)
+
+
+# -- crossover ------------------------------------------------------------------------------
+
+def _points(tree: Node) -> list[tuple[tuple[int, ...], Node]]:
+    """(index path, node) of every node that has a symbol."""
+    out, stack = [], [((), tree)]
+    while stack:
+        path, current = stack.pop()
+        if current.symbol:
+            out.append((path, current))
+        stack.extend((path + (i,), c) for i, c in enumerate(current.children))
+    return out
+
+
+def _replace(tree: Node, path: tuple[int, ...], new: Node) -> Node:
+    if not path:
+        return new
+    children = list(tree.children)
+    children[path[0]] = _replace(children[path[0]], path[1:], new)
+    return Node(tree.op, tree.params, tuple(children), tree.symbol)
+
+
+def _fits(tree: Node, limits: Limits) -> bool:
+    return tree.depth <= limits.max_depth and tree.size <= limits.max_size
+
+
+def _with_tree(program: Program, name: str, tree: Node) -> Program:
+    trees = dict(program.trees)
+    trees[name] = tree
+    return Program(program.structure, trees, program.params, program.grammar, program.camera)
+
+
+def crossover(a: Program, b: Program, rng: np.random.Generator, *,
+              limits: Limits = Limits()) -> tuple[Program, Program]:
+    """Swap two subtrees rooted at the same non-terminal (Whigham); parents when none fit.
+
+    The tree is chosen at random among the structure's trees, the point in ``a``
+    uniformly among its nodes whose non-terminal also occurs in ``b``'s tree.
+    """
+    names = list(a.trees)
+    name = names[int(rng.integers(len(names)))]
+    points_a, points_b = _points(a.trees[name]), _points(b.trees[name])
+    by_symbol: dict[str, list] = {}
+    for path, current in points_b:
+        by_symbol.setdefault(current.symbol, []).append((path, current))
+    shared = [(p, n) for p, n in points_a if n.symbol in by_symbol]
+    if not shared:
+        return a, b
+    path_a, sub_a = shared[int(rng.integers(len(shared)))]
+    options = by_symbol[sub_a.symbol]
+    path_b, sub_b = options[int(rng.integers(len(options)))]
+    tree_a = _replace(a.trees[name], path_a, sub_b)
+    tree_b = _replace(b.trees[name], path_b, sub_a)
+    child_a = _with_tree(a, name, tree_a) if _fits(tree_a, limits) else a
+    child_b = _with_tree(b, name, tree_b) if _fits(tree_b, limits) else b
+    params_a, params_b = dict(child_a.params), dict(child_b.params)
+    if a.structure == "restricted" and rng.random() < 0.5:  # uniform crossover of the goal parameters
+        key = list(GOAL_PARAMS)[int(rng.integers(len(GOAL_PARAMS)))]
+        params_a[key], params_b[key] = b.params[key], a.params[key]
+        child_a = Program(child_a.structure, child_a.trees, params_a, child_a.grammar, child_a.camera)
+        child_b = Program(child_b.structure, child_b.trees, params_b, child_b.grammar, child_b.camera)
+    return child_a, child_b
+
+
+# -- mutation -------------------------------------------------------------------------------
+
+def _mutate_tree(tree: Node, grammar: Grammar, rng: np.random.Generator, rate: float, depth: int,
+                 limits: Limits) -> Node:
+    if tree.symbol and rng.random() < rate:
+        room = limits.max_depth - depth + 1
+        if grammar.min_depth(tree.symbol) <= room:
+            return generate(grammar, rng, max_depth=room, symbol=tree.symbol)
+    if not tree.children:
+        return tree
+    children = tuple(_mutate_tree(c, grammar, rng, rate, depth + 1, limits) for c in tree.children)
+    if all(new is old for new, old in zip(children, tree.children)):
+        return tree
+    return Node(tree.op, tree.params, children, tree.symbol)
+
+
+def mutate(program: Program, grammars: Mapping[str, Grammar], rng: np.random.Generator, *,
+           rate: float = 0.01, limits: Limits = Limits()) -> Program:
+    """Regenerate each node's subtree with probability ``rate`` (and each goal parameter)."""
+    trees = {}
+    for name, tree in program.trees.items():
+        new = _mutate_tree(tree, grammars[name], rng, rate, 1, limits)
+        trees[name] = new if _fits(new, limits) else tree
+    params = dict(program.params)
+    for name, spec in GOAL_PARAMS.items():
+        if name in params and rng.random() < rate:
+            params[name] = spec.sample(rng)
+    if all(trees[n] is program.trees[n] for n in trees) and params == dict(program.params):
+        return program
+    return Program(program.structure, trees, params, program.grammar, program.camera)
