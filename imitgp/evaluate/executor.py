@@ -10,6 +10,7 @@ would leave workers idle. Results do not depend on the executor.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 from collections.abc import Sequence
@@ -122,7 +123,11 @@ class ProcessExecutor:
     def __init__(self, spec: ClipSet, *, workers: int = 0, cache_bytes: int = 64 << 20) -> None:
         self.workers = workers or os.cpu_count() or 1
         load_clips(ClipSet(spec.path, spec.train[:1], (), spec.size, spec.clip_seconds))  # fail early here
-        self._pool = ProcessPoolExecutor(self.workers, initializer=_init_worker, initargs=(spec, cache_bytes))
+        # forkserver, not fork: a process forked after OpenCV started its thread pool can
+        # deadlock in its first OpenCV call.
+        context = multiprocessing.get_context("forkserver")
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_worker,
+                                         initargs=(spec, cache_bytes))
 
     def evaluate(self, programs: Sequence[Program], which: str = "train") -> list[Evaluation]:
         payload = [p.to_json() for p in programs]

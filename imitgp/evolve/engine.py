@@ -43,6 +43,8 @@ class EvolutionConfig:
     seed: int = 1
     size_objective: bool = False
     limits: Limits = Limits()
+    param_mutation: float = 0.0  # beyond the paper: per-node probability of a parameter step
+    param_scale: float = 0.1
 
 
 @dataclass
@@ -100,8 +102,9 @@ def breed(state: EvolutionState, config: EvolutionConfig, grammars: Mapping[str,
             pa, pb = island.programs[a], island.programs[b]
             if rng.random() < config.crossover:
                 pa, pb = crossover(pa, pb, rng, limits=config.limits)
-            children.append(mutate(pa, grammars, rng, rate=config.mutation, limits=config.limits))
-            children.append(mutate(pb, grammars, rng, rate=config.mutation, limits=config.limits))
+            for child in (pa, pb):
+                children.append(mutate(child, grammars, rng, rate=config.mutation, limits=config.limits,
+                                       param_rate=config.param_mutation, param_scale=config.param_scale))
         offspring.append(children[: config.population])
     return offspring
 

@@ -68,6 +68,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "generations": Key(_INT, 100, "Generations (when [[phases]] give none).", minimum=0),
         "crossover": Key(_FLOAT, 0.8, "Crossover rate.", minimum=0.0),
         "mutation": Key(_FLOAT, 0.01, "Mutation probability per non-terminal node.", minimum=0.0),
+        "parameter_mutation": Key(_FLOAT, 0.0, "Beyond the paper: probability per node of a small step "
+                                               "of its parameters (0: the paper's subtree mutation only).",
+                                  minimum=0.0),
+        "parameter_scale": Key(_FLOAT, 0.1, "Size of a parameter step, in standard deviations (normal) or "
+                                            "half ranges (uniform).", minimum=0.0),
         "migration_interval": Key(_INT, 10, "Generations between migrations.", minimum=1),
         "migrants": Key(_INT, 5, "Migrants sent to the next island.", minimum=0),
         "seed": Key(_INT, 1, "Random seed: the same recipe and seed give the same run."),
@@ -250,8 +255,9 @@ def _check_files(recipe: Recipe, where: str) -> None:
     for seed in recipe.structure.seeds:
         if not recipe.resolve(seed).is_file():
             raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist")
-    if recipe.evolution.crossover > 1 or recipe.evolution.mutation > 1:
-        raise RecipeError(f"{where} [evolution] crossover and mutation are probabilities (at most 1)")
+    if max(recipe.evolution.crossover, recipe.evolution.mutation, recipe.evolution.parameter_mutation) > 1:
+        raise RecipeError(f"{where} [evolution] crossover, mutation and parameter_mutation are "
+                          "probabilities (at most 1)")
 
 
 def to_toml(data: dict[str, Any]) -> str:

@@ -149,7 +149,8 @@ def prepare(recipe: Recipe) -> Plan:
     config = engine.EvolutionConfig(
         structure=recipe.structure.kind, islands=ev.islands, population=ev.population, crossover=ev.crossover,
         mutation=ev.mutation, migration_interval=ev.migration_interval, migrants=min(ev.migrants, ev.population),
-        seed=ev.seed, size_objective=recipe.objectives.size,
+        seed=ev.seed, size_objective=recipe.objectives.size, param_mutation=ev.parameter_mutation,
+        param_scale=ev.parameter_scale,
         limits=Limits(recipe.structure.max_depth, recipe.structure.max_size))
     clips = ClipSet(str(path), tuple(train), tuple(validation), size, recipe.dataset.clip_seconds)
     return Plan(recipe, grammars, clips, seeds, config, first.camera.to_dict())

@@ -173,25 +173,34 @@ def crossover(a: Program, b: Program, rng: np.random.Generator, *,
 # -- mutation -------------------------------------------------------------------------------
 
 def _mutate_tree(tree: Node, grammar: Grammar, rng: np.random.Generator, rate: float, depth: int,
-                 limits: Limits) -> Node:
+                 limits: Limits, param_rate: float, param_scale: float) -> Node:
     if tree.symbol and rng.random() < rate:
         room = limits.max_depth - depth + 1
         if grammar.min_depth(tree.symbol) <= room:
             return generate(grammar, rng, max_depth=room, symbol=tree.symbol)
-    if not tree.children:
+    params = tree.params
+    if param_rate > 0 and tree.params and rng.random() < param_rate:
+        specs = tree.primitive.params
+        params = {name: specs[name].perturb(value, rng, param_scale) for name, value in tree.params.items()}
+    children = tuple(_mutate_tree(c, grammar, rng, rate, depth + 1, limits, param_rate, param_scale)
+                     for c in tree.children)
+    if params is tree.params and all(new is old for new, old in zip(children, tree.children)):
         return tree
-    children = tuple(_mutate_tree(c, grammar, rng, rate, depth + 1, limits) for c in tree.children)
-    if all(new is old for new, old in zip(children, tree.children)):
-        return tree
-    return Node(tree.op, tree.params, children, tree.symbol)
+    return Node(tree.op, params, children, tree.symbol)
 
 
 def mutate(program: Program, grammars: Mapping[str, Grammar], rng: np.random.Generator, *,
-           rate: float = 0.01, limits: Limits = Limits()) -> Program:
-    """Regenerate each node's subtree with probability ``rate`` (and each goal parameter)."""
+           rate: float = 0.01, limits: Limits = Limits(), param_rate: float = 0.0,
+           param_scale: float = 0.1) -> Program:
+    """Regenerate each node's subtree with probability ``rate`` (and each goal parameter).
+
+    Beyond the paper, ``param_rate`` > 0 also moves the parameters of each node with
+    that probability by a small step (:meth:`~imitgp.program.types.Param.perturb`,
+    ``param_scale``): subtree regeneration alone rarely tunes a constant or a window.
+    """
     trees = {}
     for name, tree in program.trees.items():
-        new = _mutate_tree(tree, grammars[name], rng, rate, 1, limits)
+        new = _mutate_tree(tree, grammars[name], rng, rate, 1, limits, param_rate, param_scale)
         trees[name] = new if _fits(new, limits) else tree
     params = dict(program.params)
     for name, spec in GOAL_PARAMS.items():

@@ -56,6 +56,12 @@ class Param:
         """The canonical form of a valid value (1 -> 1.0 for a real), so equal values hash equal."""
         return value
 
+    def perturb(self, value: Any, rng: np.random.Generator, scale: float) -> Any:
+        """A value near ``value`` (parameter mutation, beyond the paper): a Gaussian step of
+        ``scale`` standard deviations (normal) or ``scale / 2`` of the range (uniform), kept
+        in range; a choice is redrawn with probability ``scale``."""
+        return value
+
     def from_json(self, value: Any) -> Any:
         return value
 
@@ -73,6 +79,14 @@ def _check_number(value: Any, lo: float, hi: float, integer: bool) -> str | None
     if not lo <= value <= hi:
         return f"= {value!r} is outside [{lo:g}, {hi:g}]"
     return None
+
+
+def _step(value: float, rng: np.random.Generator, sigma: float, lo: float, hi: float, integer: bool):
+    moved = value + rng.normal(0.0, sigma if math.isfinite(sigma) and sigma > 0 else 1.0)
+    if integer:
+        moved = round(moved)
+    moved = min(max(moved, lo), hi)
+    return int(moved) if integer else float(moved)
 
 
 def _normalize_number(value: Any, integer: bool) -> Any:
@@ -109,6 +123,9 @@ class Normal(Param):
     def normalize(self, value: Any) -> Any:
         return _normalize_number(value, self.integer)
 
+    def perturb(self, value: Any, rng: np.random.Generator, scale: float) -> Any:
+        return _step(value, rng, scale * self.std, self.lo, self.hi, self.integer)
+
     def describe(self) -> str:
         bounds = "" if (self.lo, self.hi) == (-math.inf, math.inf) else f" in [{self.lo:g}, {self.hi:g}]"
         return f"{'integer ' if self.integer else ''}Normal({self.mean:g}, {self.std:g}){bounds} {self.unit}".strip()
@@ -134,6 +151,9 @@ class Uniform(Param):
     def normalize(self, value: Any) -> Any:
         return _normalize_number(value, self.integer)
 
+    def perturb(self, value: Any, rng: np.random.Generator, scale: float) -> Any:
+        return _step(value, rng, scale * (self.hi - self.lo) / 2, self.lo, self.hi, self.integer)
+
     def describe(self) -> str:
         return f"{'integer ' if self.integer else ''}Uniform[{self.lo:g}, {self.hi:g}] {self.unit}".strip()
 
@@ -149,6 +169,9 @@ class Choice(Param):
 
     def check(self, value: Any) -> str | None:
         return None if value in self.values else f"= {value!r} is not one of {list(self.values)}"
+
+    def perturb(self, value: Any, rng: np.random.Generator, scale: float) -> Any:
+        return self.sample(rng) if rng.random() < scale else value
 
     def describe(self) -> str:
         return "one of " + ", ".join(map(str, self.values))
@@ -217,6 +240,12 @@ class WindowPairs(Param):
                          for w in value)
         except (AttributeError, TypeError, ValueError):
             return value
+
+    def perturb(self, value: tuple[Window, ...], rng: np.random.Generator, scale: float) -> tuple[Window, ...]:
+        return tuple(Window(_WINDOW_X.perturb(w.x1, rng, scale), _WINDOW_X.perturb(w.x2, rng, scale),
+                            _WINDOW_Y.perturb(w.y1, rng, scale), _WINDOW_Y.perturb(w.y2, rng, scale),
+                            _WINDOW_SIGN.perturb(w.sign, rng, scale / 4),
+                            _WINDOW_ALPHA.perturb(w.alpha, rng, scale)) for w in value)
 
     def to_json(self, value: tuple[Window, ...]) -> list[dict]:
         return [{"x1": w.x1, "x2": w.x2, "y1": w.y1, "y2": w.y2, "sign": w.sign, "alpha": w.alpha}

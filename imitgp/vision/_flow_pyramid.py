@@ -14,15 +14,15 @@ import cv2
 import numpy as np
 
 __all__ = [
-    "MIN_LEVEL_SIZE",
     "LARGE_VALUE",
+    "MIN_LEVEL_SIZE",
     "as_image",
     "as_pair",
-    "rescale_pair",
+    "coarse_to_fine",
     "finite_flow",
     "level_count",
+    "rescale_pair",
     "warp",
-    "coarse_to_fine",
 ]
 
 MIN_LEVEL_SIZE = 8
@@ -32,8 +32,9 @@ LARGE_VALUE = 1.0e6
 """Gray-level magnitude above which a pair is scaled down before estimation.
 
 Squared gradients of such images would overflow float32 in the least-squares
-sums; the solvers scale their gray-level parameters (alpha^2, epsilon) by the
-same factor squared, so the estimated flow is the one of the unscaled problem.
+sums. Horn-Schunck scales alpha^2 by the same factor squared, so its flow is the
+one of the unscaled problem; Lucas-Kanade keeps its epsilon in the scaled units
+(relatively a little stronger there, and it cannot underflow).
 """
 
 Plane = np.ndarray | None
@@ -44,7 +45,9 @@ def as_image(image: np.ndarray, name: str) -> np.ndarray:
     """``image`` as a C-contiguous float32[H, W] array (a copy only when needed)."""
     array = np.asarray(image)
     if array.ndim != 2 or array.shape[0] < 1 or array.shape[1] < 1:
-        raise ValueError(f"{name} must be a 2-D image (H, W) with H, W >= 1, got shape {array.shape}")
+        raise ValueError(
+            f"{name} must be a 2-D image (H, W) with H, W >= 1, got shape {array.shape}"
+        )
     return np.ascontiguousarray(array, dtype=np.float32)
 
 
@@ -133,8 +136,9 @@ def coarse_to_fine(prev: np.ndarray, cur: np.ndarray, solver: Solver, *, levels:
 
     ``u0, v0`` (float32[h, w] each) are None at the coarsest level and the
     upsampled result of the level below elsewhere; the solver warps ``cur_l`` by
-    them as it needs. ``level`` is 0 at full resolution. Returns the finest level's
-    flow, float32[H, W, 2], through :func:`finite_flow`.
+    them as it needs, and may overwrite them (they are fresh arrays). ``level`` is 0
+    at full resolution. Returns the finest level's flow, float32[H, W, 2], through
+    :func:`finite_flow`.
     """
     count = level_count(prev.shape, levels)
     prevs, curs = pyramid(prev, count), pyramid(cur, count)

@@ -17,6 +17,9 @@ Conventions
 - Pixel (x, y) is the centre of column x, row y; (0, 0) is the top-left pixel.
 - Every function is pure and deterministic, never modifies its inputs, returns
   float32 and returns finite values for finite input of any size down to 1x1.
+  The estimators end with a guard (NaN -> 0, components clipped to +-max(H, W)
+  pixels) that only ever acts on degenerate input; pairs above 1e6 gray levels are
+  scaled down first (alpha^2 with them) so squared gradients cannot overflow.
 
 Fixed choices (the paper gives none; see ``docs/flow.md`` for accuracy and speed):
 the pyramid (:data:`PYRAMID_LEVELS` levels of ``cv2.pyrDown``, none smaller than
@@ -33,6 +36,7 @@ import math
 import cv2
 import numpy as np
 
+from imitgp.vision._flow_block import match_blocks
 from imitgp.vision._flow_pyramid import (
     as_image,
     as_pair,
@@ -44,31 +48,31 @@ from imitgp.vision._flow_pyramid import (
 )
 
 __all__ = [
-    "PYRAMID_LEVELS",
-    "HS_ITERATIONS",
-    "HS_EPSILON",
-    "LK_ITERATIONS",
-    "LK_EPSILON",
     "BM_BLOCK",
     "BM_SEARCH",
+    "HS_EPSILON",
+    "HS_ITERATIONS",
+    "LK_EPSILON",
+    "LK_ITERATIONS",
+    "PYRAMID_LEVELS",
     "TTC_LIMIT",
     "TTC_SIGMA",
+    "block_matching",
     "derotate",
+    "divergence",
+    "euclidean_norm",
+    "horizontal",
     "horn_schunck",
     "lucas_kanade",
-    "block_matching",
-    "horizontal",
-    "vertical",
-    "euclidean_norm",
     "manhattan_norm",
-    "divergence",
     "time_to_contact",
+    "vertical",
 ]
 
-PYRAMID_LEVELS = 3
-"""Levels of the coarse-to-fine pyramid (full, 1/2 and 1/4 resolution), fewer on small images."""
+PYRAMID_LEVELS = 4
+"""Levels of the coarse-to-fine pyramid (full, 1/2, 1/4, 1/8 resolution), fewer on small images."""
 
-HS_ITERATIONS = 10
+HS_ITERATIONS = 5
 """Horn-Schunck Jacobi iterations at each pyramid level."""
 
 HS_EPSILON = 1.0e-3
@@ -100,7 +104,9 @@ TTC_SIGMA = 1.0
 _HS_DX = np.array([[-1.0, 1.0], [-1.0, 1.0]], np.float32) * np.float32(0.25)
 _HS_DY = np.array([[-1.0, -1.0], [1.0, 1.0]], np.float32) * np.float32(0.25)
 _HS_DT = np.full((2, 2), 0.25, np.float32)
-_HS_AVERAGE = np.array([[1.0, 2.0, 1.0], [2.0, 0.0, 2.0], [1.0, 2.0, 1.0]], np.float32) / np.float32(12.0)
+_HS_AVERAGE = np.array(
+    [[1.0, 2.0, 1.0], [2.0, 0.0, 2.0], [1.0, 2.0, 1.0]], np.float32
+) / np.float32(12.0)
 _CUBE_ANCHOR = (1, 1)
 _BORDER = cv2.BORDER_REPLICATE
 
@@ -113,9 +119,13 @@ def _check_nonnegative(name: str, value: float) -> float:
 
 
 def _check_count(name: str, value: int, lo: int, hi: int | None = None) -> int:
-    if isinstance(value, bool) or int(value) != value:
+    try:
+        whole = int(value)
+    except (TypeError, ValueError, OverflowError):
+        whole = None
+    if isinstance(value, bool) or whole is None or whole != value:
         raise ValueError(f"{name} must be an integer, got {value!r}")
-    value = int(value)
+    value = whole
     if value < lo or (hi is not None and value > hi):
         bound = f">= {lo}" if hi is None else f"in {lo}..{hi}"
         raise ValueError(f"{name} must be {bound}, got {value}")
@@ -174,20 +184,25 @@ def derotate(prev: np.ndarray, *, k: np.ndarray, yaw_rad: float) -> np.ndarray:
     Notes
     -----
     The camera is assumed level (its y axis along the robot's yaw axis); only the
-    yaw is removed. ``yaw_rad = 0`` returns a copy of ``prev``.
+    yaw is removed. ``yaw_rad = 0`` returns a copy of ``prev``. Any finite angle is
+    accepted; beyond half the field of view little of ``prev`` stays in view and
+    the rest is the replicated border.
     """
     prev = as_image(prev, "prev")
     k = np.asarray(k, dtype=np.float64)
     if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
-        raise ValueError(f"k must be a finite 3x3 intrinsic matrix with fx, fy > 0, got {k.tolist()}")
-    if not math.isfinite(yaw_rad) or abs(yaw_rad) >= math.pi / 2:
-        raise ValueError(f"yaw_rad must be finite and below pi/2 in magnitude, got {yaw_rad}")
+        raise ValueError(
+            f"k must be a finite 3x3 intrinsic matrix with fx, fy > 0, got {k.tolist()}"
+        )
+    if not math.isfinite(yaw_rad):
+        raise ValueError(f"yaw_rad must be a finite angle in radians, got {yaw_rad}")
     if yaw_rad == 0.0:
         return prev.copy()
     height, width = prev.shape
     homography = _yaw_homography(k, float(yaw_rad))
-    return cv2.warpPerspective(prev, homography, (width, height), flags=cv2.INTER_LINEAR,
-                               borderMode=_BORDER)
+    return cv2.warpPerspective(
+        prev, homography, (width, height), flags=cv2.INTER_LINEAR, borderMode=_BORDER
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -204,28 +219,35 @@ def _hs_derivatives(prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.n
     return ix, iy, it
 
 
-def _hs_iterate(ix: np.ndarray, iy: np.ndarray, it: np.ndarray, u0: np.ndarray | None,
-                v0: np.ndarray | None, *, alpha2: float,
-                iterations: int) -> tuple[np.ndarray, np.ndarray]:
+def _hs_iterate(
+    ix: np.ndarray,
+    iy: np.ndarray,
+    it: np.ndarray,
+    u0: np.ndarray | None,
+    v0: np.ndarray | None,
+    *,
+    alpha2: float,
+    iterations: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """Jacobi iterations of Horn & Schunck, linearised about (u0, v0) (None: zero).
 
     ``ix, iy, it`` are the derivatives of (prev, cur warped by the initial flow).
     The smoothness term acts on the total flow u = u0 + du, so with
     it' = it - ix u0 - iy v0 the update is plain Horn-Schunck on u, started at u0:
     u <- avg(u) - ix (ix avg(u) + iy avg(v) + it') / (alpha^2 + eps + ix^2 + iy^2).
+    Overwrites ``it``, ``u0`` and ``v0`` (the caller's scratch arrays).
     """
-    offset = it.copy()
+    offset = it
     if u0 is None or v0 is None:
         u, v = np.zeros_like(it), np.zeros_like(it)
     else:
-        u, v = u0.copy(), v0.copy()
-        cv2.accumulateProduct(-ix, u, offset)
-        cv2.accumulateProduct(-iy, v, offset)
-    inverse = cv2.multiply(ix, ix)
-    cv2.accumulateSquare(iy, inverse)
-    inverse += np.float32(alpha2 + HS_EPSILON)
-    np.reciprocal(inverse, out=inverse)
-    minus_ix, minus_iy = -ix, -iy
+        u, v = u0, v0
+        offset -= cv2.multiply(ix, u)
+        offset -= cv2.multiply(iy, v)
+    gain = cv2.multiply(ix, ix)
+    cv2.accumulateSquare(iy, gain)
+    gain += np.float32(alpha2 + HS_EPSILON)
+    np.divide(np.float32(-1.0), gain, out=gain)  # -1 / (alpha^2 + eps + ix^2 + iy^2)
     u_avg, v_avg, residual = np.empty_like(u), np.empty_like(u), np.empty_like(u)
     for _ in range(iterations):
         cv2.filter2D(u, -1, _HS_AVERAGE, dst=u_avg, borderType=_BORDER)
@@ -233,16 +255,22 @@ def _hs_iterate(ix: np.ndarray, iy: np.ndarray, it: np.ndarray, u0: np.ndarray |
         np.copyto(residual, offset)
         cv2.accumulateProduct(ix, u_avg, residual)
         cv2.accumulateProduct(iy, v_avg, residual)
-        residual *= inverse
-        cv2.accumulateProduct(minus_ix, residual, u_avg)
-        cv2.accumulateProduct(minus_iy, residual, v_avg)
+        residual *= gain
+        cv2.accumulateProduct(ix, residual, u_avg)
+        cv2.accumulateProduct(iy, residual, v_avg)
         u, u_avg = u_avg, u
         v, v_avg = v_avg, v
     return u, v
 
 
-def horn_schunck(prev: np.ndarray, cur: np.ndarray, *, alpha2: float,
-                 iterations: int = HS_ITERATIONS, levels: int = PYRAMID_LEVELS) -> np.ndarray:
+def horn_schunck(
+    prev: np.ndarray,
+    cur: np.ndarray,
+    *,
+    alpha2: float,
+    iterations: int = HS_ITERATIONS,
+    levels: int = PYRAMID_LEVELS,
+) -> np.ndarray:
     """Horn & Schunck optical flow (global regularisation), coarse to fine.
 
     Minimises sum (Ix u + Iy v + It)^2 + alpha^2 (|grad u|^2 + |grad v|^2) by
@@ -290,34 +318,54 @@ def horn_schunck(prev: np.ndarray, cur: np.ndarray, *, alpha2: float,
     prev, cur, scale = rescale_pair(prev, cur)
     weight = alpha2 * scale * scale
 
-    def solve(prev_l: np.ndarray, cur_l: np.ndarray, u0: np.ndarray | None,
-              v0: np.ndarray | None, level: int) -> tuple[np.ndarray, np.ndarray]:
+    def solve(
+        prev_l: np.ndarray,
+        cur_l: np.ndarray,
+        u0: np.ndarray | None,
+        v0: np.ndarray | None,
+        level: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
         warped = cur_l if u0 is None or v0 is None else warp(cur_l, u0, v0)
         ix, iy, it = _hs_derivatives(prev_l, warped)
         return _hs_iterate(ix, iy, it, u0, v0, alpha2=weight, iterations=iterations)
 
-    return coarse_to_fine(prev, cur, solve, levels=levels)
+    with np.errstate(all="ignore"):  # degenerate input: the output guard cleans up
+        return coarse_to_fine(prev, cur, solve, levels=levels)
 
 
 # ---------------------------------------------------------------------------------------
 # Lucas & Kanade
 
 
-def _box_mean(image: np.ndarray, window: int) -> np.ndarray:
-    """Mean over a window x window square (border replicated); window 1 is the identity."""
+def _box_mean(image: np.ndarray, window: int, taps: np.ndarray) -> np.ndarray:
+    """Mean over a window x window square (border replicated); window 1 is the identity.
+
+    Odd windows up to 13 go through ``cv2.sepFilter2D`` with ``taps`` (``window``
+    values 1/window), faster here than ``cv2.boxFilter`` on float32 (same result to
+    rounding); the others through ``cv2.boxFilter``.
+    """
     if window == 1:
         return image
+    if window % 2 == 1 and window <= 13:
+        return cv2.sepFilter2D(image, -1, taps, taps, borderType=_BORDER)
     return cv2.boxFilter(image, -1, (window, window), borderType=_BORDER)
 
 
-def lucas_kanade(prev: np.ndarray, cur: np.ndarray, *, window: int,
-                 iterations: int = LK_ITERATIONS, levels: int = PYRAMID_LEVELS) -> np.ndarray:
+def lucas_kanade(
+    prev: np.ndarray,
+    cur: np.ndarray,
+    *,
+    window: int,
+    iterations: int = LK_ITERATIONS,
+    levels: int = PYRAMID_LEVELS,
+) -> np.ndarray:
     """Dense Lucas & Kanade optical flow (local least squares), coarse to fine.
 
-    At every pixel, the flow increment solves the 2x2 normal equations of the
-    brightness constancy constraint over a ``window`` x ``window`` square:
-    (S + eps I) d = -b, with S the box-averaged structure tensor of ``prev``'s
-    gradient and b the box average of gradient x (cur warped - prev).
+    At every pixel the flow solves the 2x2 normal equations of the linearised
+    brightness constancy over a ``window`` x ``window`` square:
+    (S + eps I) w = b, with S the box-averaged structure tensor g g^T of ``prev``'s
+    gradient g and b the box average of g (g . w_k + prev - cur warped by w_k),
+    w_k the flow so far (zero at the coarsest level).
 
     Parameters
     ----------
@@ -341,8 +389,11 @@ def lucas_kanade(prev: np.ndarray, cur: np.ndarray, *, window: int,
     Notes
     -----
     Gradients are 3x3 Sobel / 8 of ``prev`` (central differences smoothed across),
-    computed once per level (the inverse-compositional form: the tensor does not
-    change with the warps). Flat regions give zero flow.
+    computed once per level, so the tensor does not change with the warps. Solving
+    for the total flow rather than an increment (the iterative LK of Le Besnerais &
+    Champagnat 2005, as in ``skimage.registration.optical_flow_ilk``) lets the
+    window average the previous estimate too, which keeps repeated warps stable.
+    Flat regions give zero flow. Box averages are border replicated.
 
     References
     ----------
@@ -353,47 +404,69 @@ def lucas_kanade(prev: np.ndarray, cur: np.ndarray, *, window: int,
     window = _check_count("window", window, 1, 15)
     iterations = _check_count("iterations", iterations, 1)
     levels = _check_count("levels", levels, 1)
-    prev, cur, scale = rescale_pair(prev, cur)
-    eps = np.float32(LK_EPSILON * scale * scale)
+    prev, cur, _ = rescale_pair(prev, cur)
+    eps = np.float32(LK_EPSILON)  # in the rescaled units, so it never underflows
+    taps = np.full(window, 1.0 / window, np.float32)
 
-    def solve(prev_l: np.ndarray, cur_l: np.ndarray, u0: np.ndarray | None,
-              v0: np.ndarray | None, level: int) -> tuple[np.ndarray, np.ndarray]:
+    def solve(
+        prev_l: np.ndarray,
+        cur_l: np.ndarray,
+        u0: np.ndarray | None,
+        v0: np.ndarray | None,
+        level: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
         gx = cv2.Sobel(prev_l, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=_BORDER)
         gy = cv2.Sobel(prev_l, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=_BORDER)
-        sxx = _box_mean(cv2.multiply(gx, gx), window) + eps
-        syy = _box_mean(cv2.multiply(gy, gy), window) + eps
-        sxy = _box_mean(cv2.multiply(gx, gy), window)
-        det = sxx * syy
-        det -= sxy * sxy
-        # Mathematically det >= eps (sxx + syy - eps) > 0; the floor only catches rounding.
-        np.maximum(det, eps * (sxx + syy - eps), out=det)
+        sxx = _box_mean(cv2.multiply(gx, gx), window, taps) + eps
+        syy = _box_mean(cv2.multiply(gy, gy), window, taps) + eps
+        sxy = _box_mean(cv2.multiply(gx, gy), window, taps)
+        if window == 1:
+            # rank 1: sxx syy = sxy^2 exactly, so det = eps (sxx + syy - eps), free of rounding
+            det = sxx + syy
+            det -= eps
+            det *= eps
+        else:
+            det = sxx * syy
+            det -= sxy * sxy
+            # Mathematically det >= eps (sxx + syy - eps) > 0; the floor catches rounding.
+            np.maximum(det, eps * (sxx + syy - eps), out=det)
         np.reciprocal(det, out=det)
         sxx *= det
         syy *= det
         sxy *= det
-        if u0 is None or v0 is None:
+        u, v = u0, v0
+        for _ in range(iterations):
+            # b = box(g (g . u + prev - cur warped)): the windowed least squares for the
+            # total flow (Le Besnerais & Champagnat 2005), not an increment, so the
+            # window also averages the previous estimate and the iteration is stable.
+            if u is None or v is None:
+                residual = cv2.subtract(prev_l, cur_l)
+            else:
+                residual = cv2.subtract(prev_l, warp(cur_l, u, v))
+                cv2.accumulateProduct(gx, u, residual)
+                cv2.accumulateProduct(gy, v, residual)
+            bx = _box_mean(cv2.multiply(gx, residual), window, taps)
+            by = _box_mean(cv2.multiply(gy, residual), window, taps)
+            # (u, v) = S^-1 b with S^-1 = [[syy, -sxy], [-sxy, sxx]] / det
+            u = cv2.multiply(syy, bx)
+            u -= sxy * by
+            v = cv2.multiply(sxx, by)
+            v -= sxy * bx
+        if u is None or v is None:  # iterations >= 1, so never; keeps the types exact
             u, v = np.zeros_like(prev_l), np.zeros_like(prev_l)
-        else:
-            u, v = u0.copy(), v0.copy()
-        for step in range(iterations):
-            warped = cur_l if step == 0 and u0 is None else warp(cur_l, u, v)
-            error = cv2.subtract(warped, prev_l)
-            bx = _box_mean(cv2.multiply(gx, error), window)
-            by = _box_mean(cv2.multiply(gy, error), window)
-            # d = -(S^-1) b, S^-1 = [[syy, -sxy], [-sxy, sxx]] / det
-            u -= syy * bx - sxy * by
-            v -= sxx * by - sxy * bx
         return u, v
 
-    return coarse_to_fine(prev, cur, solve, levels=levels)
+    with np.errstate(all="ignore"):  # degenerate input: the output guard cleans up
+        return coarse_to_fine(prev, cur, solve, levels=levels)
 
 
 # ---------------------------------------------------------------------------------------
 # Block matching
 
 
-def block_matching(prev: np.ndarray, cur: np.ndarray, *, block: int = BM_BLOCK,
-                   search: int = BM_SEARCH) -> np.ndarray:
+def block_matching(
+    prev: np.ndarray, cur: np.ndarray, *, block: int = BM_BLOCK, search: int = BM_SEARCH
+) -> np.ndarray:
     """Block-matching optical flow: sum of absolute differences over a search window.
 
     Works on the half-resolution images (one ``cv2.pyrDown``; full resolution when
@@ -429,50 +502,16 @@ def block_matching(prev: np.ndarray, cur: np.ndarray, *, block: int = BM_BLOCK,
     factor = 2 if level_count(prev.shape, 2) == 2 else 1
     work_prev = cv2.pyrDown(prev) if factor == 2 else prev
     work_cur = cv2.pyrDown(cur) if factor == 2 else cur
-    h, w = work_prev.shape
-    grid = (max(1, round(w / block)), max(1, round(h / block)))  # (columns, rows)
-    padded = cv2.copyMakeBorder(work_cur, search, search, search, search, _BORDER)
-    side = 2 * search + 1
-    cost = np.empty((side, side, grid[1], grid[0]), np.float32)
-    for row in range(side):
-        for col in range(side):
-            diff = cv2.absdiff(work_prev, padded[row:row + h, col:col + w])
-            cost[row, col] = cv2.resize(diff, grid, interpolation=cv2.INTER_AREA)
-    # Best displacement, ties broken toward the smallest one.
-    offsets = np.arange(side) - search
-    order = np.argsort((offsets[:, None] ** 2 + offsets[None, :] ** 2).ravel(), kind="stable")
-    flat = cost.reshape(side * side, -1)
-    best = order[np.argmin(flat[order], axis=0)]
-    best_row, best_col = np.divmod(best, side)
-    cells = np.arange(flat.shape[1])
-    u = _parabola(cost.reshape(side, side, -1), best_row, best_col, cells, axis=1) + offsets[best_col]
-    v = _parabola(cost.reshape(side, side, -1), best_row, best_col, cells, axis=0) + offsets[best_row]
-    vectors = np.dstack((u.reshape(grid[1], grid[0]), v.reshape(grid[1], grid[0]))).astype(np.float32)
+    with np.errstate(all="ignore"):  # degenerate input: the output guard cleans up
+        vectors = match_blocks(work_prev, work_cur, block=block, search=search)
     vectors *= np.float32(factor)
-    u_full = cv2.resize(np.ascontiguousarray(vectors[..., 0]), (width, height), interpolation=cv2.INTER_LINEAR)
-    v_full = cv2.resize(np.ascontiguousarray(vectors[..., 1]), (width, height), interpolation=cv2.INTER_LINEAR)
+    u_full = cv2.resize(
+        np.ascontiguousarray(vectors[..., 0]), (width, height), interpolation=cv2.INTER_LINEAR
+    )
+    v_full = cv2.resize(
+        np.ascontiguousarray(vectors[..., 1]), (width, height), interpolation=cv2.INTER_LINEAR
+    )
     return finite_flow(u_full, v_full)
-
-
-def _parabola(cost: np.ndarray, row: np.ndarray, col: np.ndarray, cells: np.ndarray, *,
-              axis: int) -> np.ndarray:
-    """Sub-pixel offset in [-1/2, 1/2] of the cost minimum along ``axis`` (0 rows, 1 cols).
-
-    (c- - c+) / (2 (c- - 2 c0 + c+)) where the neighbours exist and the curvature is
-    positive, else 0.
-    """
-    side = cost.shape[0]
-    index = row if axis == 0 else col
-    inner = (index > 0) & (index < side - 1)
-    lo, hi = np.clip(index - 1, 0, side - 1), np.clip(index + 1, 0, side - 1)
-    if axis == 0:
-        c_minus, c_zero, c_plus = cost[lo, col, cells], cost[row, col, cells], cost[hi, col, cells]
-    else:
-        c_minus, c_zero, c_plus = cost[row, lo, cells], cost[row, col, cells], cost[row, hi, cells]
-    curvature = c_minus - 2.0 * c_zero + c_plus
-    ok = inner & (curvature > 1e-12 * (np.abs(c_zero) + 1.0))
-    offset = np.where(ok, (c_minus - c_plus) / np.where(ok, 2.0 * curvature, 1.0), 0.0)
-    return np.clip(offset, -0.5, 0.5)
 
 
 # ---------------------------------------------------------------------------------------
@@ -497,9 +536,16 @@ def vertical(flow: np.ndarray) -> np.ndarray:
 
 
 def euclidean_norm(flow: np.ndarray) -> np.ndarray:
-    """Euclidean norm sqrt(u^2 + v^2) of a flow, float32[H, W], pixels per frame."""
+    """Euclidean norm sqrt(u^2 + v^2) of a flow, float32[H, W], pixels per frame.
+
+    Plain numpy (correctly rounded whatever the memory alignment, unlike
+    ``cv2.magnitude``, whose last bit depends on it).
+    """
     flow = _as_flow(flow)
-    return cv2.magnitude(np.ascontiguousarray(flow[..., 0]), np.ascontiguousarray(flow[..., 1]))
+    u, v = flow[..., 0], flow[..., 1]
+    norm = np.multiply(u, u)
+    norm += np.multiply(v, v)
+    return np.sqrt(norm, out=norm)
 
 
 def manhattan_norm(flow: np.ndarray) -> np.ndarray:
@@ -512,14 +558,14 @@ def divergence(flow: np.ndarray) -> np.ndarray:
     """Divergence du/dx + dv/dy of a flow, float32[H, W], 1 / frame.
 
     Derivatives are 3x3 Sobel / 8 (central differences smoothed across, border
-    replicated), then a Gaussian of :data:`TTC_SIGMA` pixels smooths the sum.
+    replicated); a 5x5 Gaussian of :data:`TTC_SIGMA` pixels then smooths the sum.
     """
     flow = _as_flow(flow)
     u = np.ascontiguousarray(flow[..., 0])
     v = np.ascontiguousarray(flow[..., 1])
     div = cv2.Sobel(u, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=_BORDER)
     div += cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=_BORDER)
-    return cv2.GaussianBlur(div, (0, 0), TTC_SIGMA, borderType=_BORDER)
+    return cv2.GaussianBlur(div, (5, 5), TTC_SIGMA, borderType=_BORDER)
 
 
 def time_to_contact(flow: np.ndarray) -> np.ndarray:
@@ -537,8 +583,8 @@ def time_to_contact(flow: np.ndarray) -> np.ndarray:
         lies in [-TTC_LIMIT, TTC_LIMIT] and is finite.
     """
     div = divergence(flow)
-    floor = np.float32(2.0 / TTC_LIMIT)
-    np.nan_to_num(div, copy=False, nan=0.0)
-    safe = np.where(np.abs(div) < floor, np.copysign(floor, div), div)
-    ttc = np.float32(2.0) / safe
-    return np.clip(ttc, -TTC_LIMIT, TTC_LIMIT).astype(np.float32, copy=False)
+    cv2.patchNaNs(div, 0.0)
+    div += np.float32(0.0)  # -0.0 becomes +0.0, so 2 / 0 is +inf, clipped to +TTC_LIMIT
+    with np.errstate(divide="ignore"):
+        ttc = np.divide(np.float32(2.0), div, out=div)
+    return np.clip(ttc, -TTC_LIMIT, TTC_LIMIT, out=ttc)

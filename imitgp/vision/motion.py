@@ -12,6 +12,7 @@ been subsampled upstream. The algorithms themselves live in
 
 from __future__ import annotations
 
+import math
 from typing import Annotated
 
 import numpy as np
@@ -32,8 +33,8 @@ def scaled_k(ctx: FrameContext, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _derotated(previous: np.ndarray, image: np.ndarray, ctx: FrameContext) -> np.ndarray:
-    if ctx.rotation == 0.0 or previous is image:
-        return previous
+    if ctx.rotation == 0.0 or previous is image or not math.isfinite(ctx.rotation):
+        return previous  # nothing to undo (a non-finite rotation is treated as none)
     return _flow.derotate(previous, k=scaled_k(ctx, image.shape), yaw_rad=ctx.rotation)
 
 

@@ -1,0 +1,147 @@
+"""Evolution end to end: it learns a known function, writes its run, resumes exactly."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from imitgp.data import Dataset
+from imitgp.evaluate.fitness import ImitationFitness
+from imitgp.evolve.run import evolve
+from imitgp.program.tree import Program
+
+from tests.evolve.conftest import write_recipe
+
+
+def constant_predictor_y(dataset, names) -> float:
+    """Y of the best constant yaw (the clip set's mean) averaged over clips."""
+    with Dataset.open(dataset) as ds:
+        clips = [ds.clip(n) for n in names]
+    mean = np.mean(np.concatenate([c.yaw_degps for c in clips]))
+    return float(np.mean([np.sqrt(np.sum((c.yaw_degps - mean) ** 2)) for c in clips]))
+
+
+def test_evolution_learns_a_brightness_balance(tmp_path, balance_dataset):
+    # 2 islands x 50 x 20 generations (~1,500 evaluations); the paper's subtree mutation
+    # plus parameter steps (without them this budget stays at the constant's level)
+    recipe = write_recipe(tmp_path, balance_dataset, generations=20, population=50, param=0.2)
+    run = evolve(recipe, out=tmp_path / "run")
+    best = Program.load(run / "best.json")
+    info = json.loads((run / "run.json").read_text())
+    assert info["status"] == "finished" and len(info["validation_clips"]) == 2
+    baseline = constant_predictor_y(balance_dataset, info["validation_clips"])
+    with Dataset.open(balance_dataset) as ds:
+        held_out = ImitationFitness([ds.clip(n) for n in info["validation_clips"]])(best)
+    assert held_out.valid
+    # a constant is far from the balance; evolution finds the left/right window contrast
+    assert held_out.Y < 0.3 * baseline, (held_out.Y, baseline, best.pretty())
+    assert best.objectives["Y"] == pytest.approx(
+        ImitationFitness([Dataset.open(balance_dataset).clip(n) for n in info["train_clips"]])(best).Y)
+
+
+def test_run_directory_holds_what_the_design_says(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=3, size=True)
+    run = evolve(recipe, out=tmp_path / "run")
+    assert {p.name for p in run.iterdir()} == {"recipe.toml", "run.json", "history.parquet", "checkpoint.json",
+                                               "front.json", "best.json"}
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    train = [i for i, s in enumerate(history["set"]) if s == "train"]
+    assert set(history["generation"]) == {0, 1, 2, 3}
+    # one row per evaluated individual: every hash evaluated once
+    hashes = [history["hash"][i] for i in train]
+    assert len(hashes) == len(set(hashes))
+    assert len([i for i in train if history["generation"][i] == 0]) <= 2 * 16
+    assert any(s == "validation" for s in history["set"])
+    front = json.loads((run / "front.json").read_text())["programs"]
+    assert front and all("size" in p["objectives"] for p in front)
+    best = json.loads((run / "best.json").read_text())
+    assert best["objectives"]["Y"] == min(p["objectives"]["Y"] for p in front)
+    assert best["provenance"]["dataset"] == str(balance_dataset)
+    checkpoint = json.loads((run / "checkpoint.json").read_text())
+    assert checkpoint["generation"] == 3 and len(checkpoint["islands"]) == 2
+
+
+def test_same_seed_same_front_whatever_the_executor(tmp_path, balance_dataset):
+    serial = evolve(write_recipe(tmp_path, balance_dataset, generations=3, name="a.toml"), out=tmp_path / "a")
+    pooled = evolve(write_recipe(tmp_path, balance_dataset, generations=3, executor="process", workers=2,
+                                 name="b.toml"), out=tmp_path / "b")
+    front = lambda run: [p["provenance"]["hash"] for p in json.loads((run / "front.json").read_text())["programs"]]
+    assert front(serial) == front(pooled)
+
+
+def _cli(*args, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "imitgp", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def _wait_for_generation(run, generation, process, timeout=60.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            if json.loads((run / "checkpoint.json").read_text())["generation"] >= generation:
+                return
+        except (OSError, ValueError, KeyError):
+            pass
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.05)
+    raise AssertionError("the run did not reach the generation in time")
+
+
+def test_resume_after_kill_9_ends_with_the_same_front(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=10)
+    whole = evolve(recipe, out=tmp_path / "whole")
+    run = tmp_path / "killed"
+    process = _cli("evolve", recipe, "--out", run)
+    _wait_for_generation(run, 3, process)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert json.loads((run / "run.json").read_text())["status"] == "running"
+    done = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--resume", run],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (run / "front.json").read_text().replace(str(run), "X") == \
+        (whole / "front.json").read_text().replace(str(whole), "X")
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    reference = pq.read_table(whole / "history.parquet").to_pydict()
+    assert history["hash"] == reference["hash"] and history["generation"] == reference["generation"]
+
+
+def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=200, executor="process", workers=2)
+    run = tmp_path / "interrupted"
+    process = _cli("evolve", recipe, "--out", run)
+    _wait_for_generation(run, 2, process)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert "Traceback" not in err and "--resume" in err
+    assert json.loads((run / "run.json").read_text())["status"] == "interrupted"
+    assert json.loads((run / "checkpoint.json").read_text())["generation"] >= 2
+
+
+def test_cli_evolve_and_eval_on_a_tiny_recipe(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=2)
+    done = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r", "--seed", "5"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "done:" in done.stderr and "best.json" in done.stderr
+    assert "seed = 5" in (tmp_path / "r" / "recipe.toml").read_text()
+    scored = subprocess.run([sys.executable, "-m", "imitgp", "eval", tmp_path / "r" / "best.json", "--json"],
+                            capture_output=True, text=True, timeout=120)
+    assert scored.returncode == 0, scored.stderr
+    result = json.loads(scored.stdout)
+    assert len(result["clips"]) == 8 and np.isfinite(result["Y"])
+    table = subprocess.run([sys.executable, "-m", "imitgp", "eval", tmp_path / "r" / "best.json", "--clips", "b0,b1"],
+                           capture_output=True, text=True, timeout=120)
+    assert table.returncode == 0 and "mean" in table.stdout and "b1" in table.stdout
+    again = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r"],
+                           capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "not empty" in again.stderr
