@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -13,7 +13,7 @@ from imitgp.cli._console import info
 from imitgp.errors import DatasetError, ImitgpError
 
 
-def _dataset_path(program_path: Path, provenance: dict, dataset: Optional[Path]) -> Path:
+def _dataset_path(program_path: Path, provenance: dict, dataset: Path | None) -> Path:
     """``--dataset``, else the program's ``provenance.dataset`` (as given, or beside the program)."""
     if dataset is not None:
         return dataset
@@ -30,6 +30,23 @@ def _dataset_path(program_path: Path, provenance: dict, dataset: Optional[Path])
     return path
 
 
+def _clip_infos(ds, clip: str | None, clip_seconds: float, provenance: dict) -> dict:
+    """The clips by name: as stored, or cut into pieces (also when ``clip`` names a piece of the
+    length the program was evolved on, ``provenance.clip_seconds``)."""
+    infos = {c.name: c for c in (ds.cut(seconds=clip_seconds) if clip_seconds > 0 else ds.clips)}
+    evolved_on = provenance.get("clip_seconds") or 0
+    if clip is not None and clip not in infos and clip_seconds <= 0 and evolved_on > 0:
+        pieces = {c.name: c for c in ds.cut(seconds=float(evolved_on))}
+        if clip in pieces:
+            return pieces
+    if not infos:
+        raise DatasetError(f"{ds.path}: holds no clip")
+    if clip is not None and clip not in infos:
+        shown = ", ".join(list(infos)[:10]) + (" ..." if len(infos) > 10 else "")
+        raise DatasetError(f"{ds.path}: no clip named {clip!r}; clips are {shown}")
+    return infos
+
+
 def _plain(value: float) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
@@ -41,34 +58,41 @@ def _cell(value: float) -> str:
 def inspect(
     program: Annotated[Path, typer.Argument(help="The program (a program JSON, e.g. runs/x/best.json).",
                                             show_default=False)],
-    dataset: Annotated[Optional[Path], typer.Option(
+    dataset: Annotated[Path | None, typer.Option(
         help="The dataset to run it on. Default: the one the program records (provenance.dataset).",
         show_default=False)] = None,
-    clip: Annotated[Optional[str], typer.Option(help="The clip to inspect (default: the first).",
-                                                show_default=False)] = None,
-    all_clips: Annotated[bool, typer.Option("--all", help="Every clip (one after the other in the viewer).")] = False,
-    spawn: Annotated[bool, typer.Option("--rerun", help="Show it in a Rerun viewer (spawned).")] = False,
-    save: Annotated[Optional[Path], typer.Option(help="Write a Rerun recording (.rrd) instead of showing it.",
-                                                 show_default=False)] = None,
-    serve: Annotated[bool, typer.Option("--serve", help="Serve the Rerun web viewer; prints its address and "
-                                        "waits for Ctrl-C.")] = False,
-    web_port: Annotated[int, typer.Option(help="Port of the web viewer (--serve).")] = 9090,
-    grpc_port: Annotated[int, typer.Option(help="Port of the data server (--serve).")] = 9876,
-    jpeg_quality: Annotated[int, typer.Option(
-        min=0, max=100, help="JPEG quality of the logged images (used where it makes them smaller); "
-                             "0 logs raw images.")] = 85,
+    clip: Annotated[str | None, typer.Option(
+        help="The clip to inspect (default: the first).", show_default=False)] = None,
+    all_clips: Annotated[bool, typer.Option(
+        "--all", help="Every clip (one after the other in the viewer).")] = False,
+    clip_seconds: Annotated[float, typer.Option(
+        help="Cut the clips into pieces of this length first (0: as stored), as eval does.")] = 0.0,
     resize: Annotated[bool, typer.Option(
-        "--resize/--native-size", help="Resize frames to the camera the program was evolved for "
-                                       "(when it records one), as drive does.")] = True,
+        "--resize/--native-size",
+        help="Resize frames to the camera the program was evolved for (when it records one).")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the scores as JSON for scripts.")] = False,
+    spawn: Annotated[bool, typer.Option(
+        "--rerun", rich_help_panel="Viewer", help="Show it in a Rerun viewer (spawned).")] = False,
+    save: Annotated[Path | None, typer.Option(
+        rich_help_panel="Viewer", help="Write a Rerun recording (.rrd) instead of showing it.",
+        show_default=False)] = None,
+    serve: Annotated[bool, typer.Option(
+        "--serve", rich_help_panel="Viewer",
+        help="Serve the Rerun web viewer; prints its address and waits for Ctrl-C.")] = False,
+    web_port: Annotated[int, typer.Option(
+        rich_help_panel="Viewer", help="Port of the web viewer (--serve).")] = 9090,
+    grpc_port: Annotated[int, typer.Option(
+        rich_help_panel="Viewer", help="Port of the data server (--serve).")] = 9876,
+    jpeg_quality: Annotated[int, typer.Option(
+        min=0, max=100, rich_help_panel="Viewer",
+        help="JPEG quality of the logged images, used where it makes them smaller; 0: raw.")] = 85,
 ) -> None:
     """Run a program on a dataset's clips: print its tree and scores, or show every node in Rerun.
 
-    Scores are formula (3) of Barate & Manzanera (2009): F and Y, the root of the summed
-    squared differences to the recorded forward (cm/s) and yaw (deg/s) commands, and the
-    per-frame RMSEs. With --rerun, --save or --serve each frame shows the input, every
-    node's output (images, flows in colour, window boxes, series), the recorded (yellow)
-    and evolved (red) commands as arrows and plots, and the tree (docs/viewer.md).
+    Scores: F and Y of formula (3) (cm/s, deg/s), the per-frame RMSEs, per clip and mean.
+
+    Viewer (--rerun, --save, --serve): per frame the input, every node's output, the windows,
+    the recorded (yellow) and evolved (red) commands as arrows and plots (docs/viewer.md).
 
     Examples:
 
@@ -94,9 +118,8 @@ def inspect(
 
     recording = url = None
     with Dataset.open(source) as ds:
-        if not ds.clips:
-            raise DatasetError(f"{source}: holds no clip")
-        names = [c.name for c in ds.clips] if all_clips else [clip or ds.clips[0].name]
+        infos = _clip_infos(ds, clip, clip_seconds, dict(loaded.provenance))
+        names = list(infos) if all_clips else [clip or next(iter(infos))]
         if viewing:
             from imitgp.view.rerun_program import log_program, log_summary, open_recording
 
@@ -107,7 +130,7 @@ def inspect(
         scores, errors = [], {}
         first_frame, start_ns = 0, None
         for name in names:
-            data = ds.clip(name, size=size)
+            data = ds.clip(infos[name], size=size)
             result = run_batched(loaded, clip_context(data), keep=viewing)
             if not result.valid:
                 errors[name] = result.error or "invalid"

@@ -146,7 +146,11 @@ class Grammar:
             for rule in rules:
                 self._check_types(rule)
         self._depth = self._min_depths()
-        for head in self.rules:
+        # Report a non-terminal whose own rules loop before the chains that lead to it.
+        def blame(h: str) -> tuple[bool, bool]:  # self-recursive heads first, chains last
+            return (not any(h in r.args for r in self.rules[h]), all(r.form == "chain" for r in self.rules[h]))
+
+        for head in sorted(self.rules, key=blame):
             if head not in self.classes and not math.isfinite(self._depth[head]):
                 raise self._error(self.rules[head][0], f"{head} can never terminate: every rule "
                                                        "leads back to itself")
@@ -170,8 +174,12 @@ class Grammar:
                 continue
             found = {self._rule_kind(r, kinds) for r in rules} - {None}
             if len(found) > 1:
-                raise self._error(rules[0], f"{head} derives several types: "
-                                            f"{', '.join(sorted(k.value for k in found))}")
+                # Name the rule that disagrees: with the head's conventional type, else the first rule's.
+                expected = KIND_OF_SYMBOL.get(head) or next(
+                    k for k in (self._rule_kind(r, kinds) for r in rules) if k is not None)
+                odd = next(r for r in rules if self._rule_kind(r, kinds) not in (None, expected))
+                raise self._error(odd, f"gives {self._rule_kind(odd, kinds).value}, but the other rules of "
+                                       f"{head} give {expected.value}")
         # Chains (START -> COMMAND) take the type of what they lead to: resolve to a fixpoint.
         for _ in range(len(self.rules) + 1):
             for head, rules in self.rules.items():

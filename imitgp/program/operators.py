@@ -87,17 +87,21 @@ def annotate(tree: Node, grammar: Grammar, symbol: str | None = None, where: str
     from another grammar).
     """
     symbol = symbol or grammar.start
+    deeper: ProgramError | None = None
     for rule in grammar.rules[symbol]:
         if rule.form == "chain":
             try:
                 return annotate(tree, grammar, rule.name, where)
-            except ProgramError:
+            except ProgramError as error:
+                deeper = error
                 continue
         ops = [s.name for s, _ in grammar.primitives_of(rule)]
         if tree.op in ops and len(rule.args) == len(tree.children):
             children = tuple(annotate(child, grammar, arg, f"{where}/{tree.op}")
                              for child, arg in zip(tree.children, rule.args))
             return Node(tree.op, tree.params, children, symbol)
+    if deeper is not None:
+        raise deeper  # the chain got further: its error says more
     raise ProgramError(f"{where}: {tree.op} cannot be derived from {symbol} in grammar {grammar.name}")
 
 

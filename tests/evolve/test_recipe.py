@@ -1,0 +1,64 @@
+"""Recipes: defaults, one-line errors naming the key, the shipped recipes load."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from imitgp.errors import RecipeError
+from imitgp.evolve.recipe import load_recipe, to_toml
+
+RECIPES = Path(__file__).resolve().parents[2] / "recipes"
+
+
+@pytest.mark.parametrize("name", ["corridor.toml", "corridor-paper.toml"])
+def test_shipped_recipes_load(name):
+    recipe = load_recipe(RECIPES / name)
+    assert recipe.resolve(recipe.dataset.path).is_file()
+    assert recipe.total_generations > 0
+
+
+def test_paper_recipe_is_the_papers_scale():
+    recipe = load_recipe(RECIPES / "corridor-paper.toml")
+    assert (recipe.evolution.islands, recipe.evolution.population, recipe.total_generations) == (4, 100, 100)
+    assert (recipe.evolution.migration_interval, recipe.evolution.migrants) == (10, 5)
+    assert recipe.evolution.crossover == 0.8 and recipe.evolution.mutation == 0.01
+    assert recipe.evolution.parameter_mutation == 0.0
+
+
+def _recipe(tmp_path, text: str) -> Path:
+    (tmp_path / "d.mcap").write_bytes(b"x")
+    path = tmp_path / "r.toml"
+    path.write_text('[dataset]\npath = "d.mcap"\n' + text)
+    return path
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[evolution]\nislandz = 4\n", r"recipe r.toml: \[evolution\] islandz is not a key; did you mean islands\?"),
+    ("[evolution]\nislands = 'four'\n", r"\[evolution\] islands must be an integer, got 'four'"),
+    ("[evolution]\nislands = 0\n", r"\[evolution\] islands must be at least 1"),
+    ("[structure]\nkind = 'fancy'\n", r"\[structure\] kind must be one of command, free, restricted"),
+    ("[evolutoin]\n", r"evolutoin is not a key; did you mean evolution\?"),
+    ("[[phases]]\nevaluation = 'goal'\n", r"only imitation is available"),
+    ("[structure]\nseeds = ['nope.json']\n", r"\[structure\] seeds: .*nope.json does not exist"),
+    ("[evolution]\ncrossover = 1.5\n", r"are probabilities"),
+])
+def test_recipe_mistakes_are_one_line_naming_the_key(tmp_path, text, message):
+    with pytest.raises(RecipeError, match=message):
+        load_recipe(_recipe(tmp_path, text))
+
+
+def test_missing_dataset_is_named(tmp_path):
+    path = tmp_path / "r.toml"
+    path.write_text('[dataset]\npath = "absent.mcap"\n')
+    with pytest.raises(RecipeError, match=r"\[dataset\] path: .*absent.mcap does not exist"):
+        load_recipe(path)
+
+
+def test_defaults_and_resolved_toml_round_trip(tmp_path):
+    import tomllib
+
+    recipe = load_recipe(_recipe(tmp_path, "[evolution]\nseed = 7\n"))
+    assert recipe.name == "r" and recipe.evolution.islands == 4 and recipe.evolution.seed == 7
+    assert tomllib.loads(to_toml(recipe.data)) == recipe.data
