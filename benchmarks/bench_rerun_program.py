@@ -1,6 +1,6 @@
 """Timing of the Rerun viewer's logging (docs/viewer.md, "Figures"); not a test.
 
-    python -m tests.view.bench_rerun_program [DATASET.mcap]
+    python benchmarks/bench_rerun_program.py [DATASET.mcap]
 
 Without a dataset, records 30 s of the simulated corridor (320x160, 10 Hz) first.
 Prints, for a 25-frame and a 300-frame clip, the time to evaluate the program, the
