@@ -8,15 +8,15 @@ value, and how to fix it.
 from __future__ import annotations
 
 __all__ = [
-    "ImitgpError",
     "DatasetError",
-    "ImportSourceError",
-    "WorldError",
-    "RecipeError",
-    "GrammarError",
-    "ProgramError",
     "EvaluationError",
+    "GrammarError",
+    "ImitgpError",
+    "ImportSourceError",
+    "ProgramError",
+    "RecipeError",
     "RunInterrupted",
+    "WorldError",
 ]
 
 

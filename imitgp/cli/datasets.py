@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -75,10 +75,10 @@ def export(
     file: Annotated[Path, typer.Argument(help="The dataset (.mcap).", show_default=False)],
     clip: Annotated[str, typer.Option("--clip", "-c", help="The clip's name (see datasets info).",
                                       show_default=False)],
-    video: Annotated[Optional[Path], typer.Option(
+    video: Annotated[Path | None, typer.Option(
         help="Write the frames as a video: .avi (MJPG), .mp4 (mp4v) or .mkv (lossless FFV1).",
         show_default=False)] = None,
-    csv: Annotated[Optional[Path], typer.Option(
+    csv: Annotated[Path | None, typer.Option(
         help="Write the per-frame commands as CSV time_s,forward_mps,yaw_radps "
              "(the format record --from-video reads).", show_default=False)] = None,
 ) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -16,13 +16,13 @@ def drive(
                                             show_default=False)],
     video: Annotated[Path, typer.Option(help="The video to drive on (any format OpenCV reads).",
                                         show_default=False)],
-    commands_out: Annotated[Optional[Path], typer.Option(
+    commands_out: Annotated[Path | None, typer.Option(
         help="Write the commands as CSV time_s,forward_mps,yaw_radps (SI; the format "
              "record --from-video reads). Default: print them to stdout.", show_default=False)] = None,
     hfov: Annotated[float, typer.Option(
         help="Horizontal field of view of the video's camera, degrees (used when the program "
              "records no camera).")] = 100.0,
-    fps: Annotated[Optional[float], typer.Option(
+    fps: Annotated[float | None, typer.Option(
         help="Frame rate, when the video states none or a wrong one.", show_default=False)] = None,
 ) -> None:
     """Run a controller frame by frame on a video, as a robot would, and give its commands.

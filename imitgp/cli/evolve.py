@@ -6,7 +6,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -23,14 +23,14 @@ def _format_seconds(seconds: float) -> str:
 def evolve(
     recipe: Annotated[Path, typer.Argument(help="The experiment recipe (TOML), e.g. recipes/corridor.toml.",
                                            show_default=False)],
-    out: Annotated[Optional[Path], typer.Option(
+    out: Annotated[Path | None, typer.Option(
         help="Run directory. Default: the recipe's [output] dir, else runs/<name> (runs/<name>-2... "
              "when taken).", show_default=False)] = None,
-    seed: Annotated[Optional[int], typer.Option(help="Override the recipe's random seed.",
+    seed: Annotated[int | None, typer.Option(help="Override the recipe's random seed.",
                                                 show_default=False)] = None,
-    workers: Annotated[Optional[int], typer.Option(
+    workers: Annotated[int | None, typer.Option(
         help="Worker processes (0: all cores). Default: the recipe's.", show_default=False)] = None,
-    resume: Annotated[Optional[Path], typer.Option(
+    resume: Annotated[Path | None, typer.Option(
         help="Continue a stopped run from its checkpoint (same recipe and seed).", show_default=False)] = None,
 ) -> None:
     """Evolve controllers by imitation with grammar-guided GP and NSGA-II islands.
@@ -87,10 +87,10 @@ def evolve(
 
 def evaluate(
     program: Annotated[Path, typer.Argument(help="A program JSON (e.g. runs/x/best.json).", show_default=False)],
-    dataset: Annotated[Optional[Path], typer.Option(
+    dataset: Annotated[Path | None, typer.Option(
         help="The dataset to score on. Default: the one in the program's provenance.",
         show_default=False)] = None,
-    clips: Annotated[Optional[str], typer.Option(
+    clips: Annotated[str | None, typer.Option(
         help="Comma-separated clip names (default: all).", show_default=False)] = None,
     clip_seconds: Annotated[float, typer.Option(
         help="Cut the clips into pieces of this length first (0: as stored).")] = 0.0,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -43,51 +43,51 @@ def _ranges(text: str | None) -> list[tuple[float, float]] | None:
 def record(
     output: Annotated[Path, typer.Option("--output", "-o", help="The dataset file to write (.mcap).",
                                          show_default=False)],
-    from_video: Annotated[Optional[Path], typer.Option(
+    from_video: Annotated[Path | None, typer.Option(
         help="A video (mp4, avi, mkv...) recorded by the robot's camera; needs --commands.",
         rich_help_panel=SOURCES, show_default=False)] = None,
-    commands: Annotated[Optional[Path], typer.Option(
+    commands: Annotated[Path | None, typer.Option(
         help="CSV command log for --from-video, header time_s,forward_mps,yaw_radps "
              "(seconds from the first frame, m/s, rad/s left positive).",
         rich_help_panel=SOURCES, show_default=False)] = None,
-    from_bag: Annotated[Optional[Path], typer.Option(
+    from_bag: Annotated[Path | None, typer.Option(
         help="A ROS 1 .bag file or a ROS 2 bag folder (sqlite3 or mcap storage).",
         rich_help_panel=SOURCES, show_default=False)] = None,
-    from_tub: Annotated[Optional[Path], typer.Option(
+    from_tub: Annotated[Path | None, typer.Option(
         help="A Donkeycar tub v2 folder (manifest.json, catalogs, images/).",
         rich_help_panel=SOURCES, show_default=False)] = None,
-    sim: Annotated[Optional[str], typer.Option(
+    sim: Annotated[str | None, typer.Option(
         help="A built-in world name (e.g. corridor, bookshelves) or a world file; needs --expert.",
         rich_help_panel=SOURCES, show_default=False)] = None,
     expert: Annotated[bool, typer.Option(
         "--expert",
         help="With --sim: drive the courses with the geometry-aware expert.", rich_help_panel=SIM)] = False,
-    size: Annotated[Optional[str], typer.Option(
+    size: Annotated[str | None, typer.Option(
         help="Frame size WIDTHxHEIGHT in the dataset. Default: 320x160 for videos, bags and the "
              "simulator; a tub keeps its own size.", rich_help_panel=CAMERA, show_default=False)] = None,
-    hfov: Annotated[Optional[float], typer.Option(
+    hfov: Annotated[float | None, typer.Option(
         help="Horizontal field of view of the camera in degrees. Default: from CameraInfo in a bag, "
              "else 60 (video, bag), 120 (tub: Donkeycar's wide lens), 100 (simulator).",
         rich_help_panel=CAMERA, show_default=False)] = None,
-    fps: Annotated[Optional[float], typer.Option(
+    fps: Annotated[float | None, typer.Option(
         help="Frame rate of --from-video when its container states none or a wrong one.",
         rich_help_panel=CAMERA, show_default=False)] = None,
     image_format: Annotated[ImageFormat, typer.Option(
         help="raw: mono8 Image messages in zstd chunks (fast reads); png: CompressedImage "
              "(a little smaller, ~8x slower to read).", rich_help_panel=CAMERA)] = ImageFormat.raw,
-    clip_seconds: Annotated[Optional[float], typer.Option(
+    clip_seconds: Annotated[float | None, typer.Option(
         help="Cut the recording (each segment of it) into clips of this many seconds.",
         rich_help_panel=CLIPS, show_default=False)] = None,
-    clip_ranges: Annotated[Optional[str], typer.Option(
+    clip_ranges: Annotated[str | None, typer.Option(
         help="Explicit clips START:END,START:END in seconds from the first frame.",
         rich_help_panel=CLIPS, show_default=False)] = None,
-    gap: Annotated[Optional[float], typer.Option(
+    gap: Annotated[float | None, typer.Option(
         help="A pause between frames longer than this (s) starts a new clip. Default: 0.5 for "
              "tubs, 1.0 for bags, none for videos.", rich_help_panel=CLIPS, show_default=False)] = None,
-    image_topic: Annotated[Optional[str], typer.Option(
+    image_topic: Annotated[str | None, typer.Option(
         help="Image topic of the bag (Image or CompressedImage); found when there is one.",
         rich_help_panel=BAG, show_default=False)] = None,
-    cmd_topic: Annotated[Optional[str], typer.Option(
+    cmd_topic: Annotated[str | None, typer.Option(
         help="Command topic of the bag (Twist or TwistStamped); found when there is one.",
         rich_help_panel=BAG, show_default=False)] = None,
     no_commands: Annotated[bool, typer.Option(
@@ -102,13 +102,13 @@ def record(
         "--invert-angle",
         help="Tub: flip the steering sign (for cars whose +angle steers left).",
         rich_help_panel=TUB)] = False,
-    courses: Annotated[Optional[str], typer.Option(
+    courses: Annotated[str | None, typer.Option(
         help="With --sim: comma-separated course names (default: every course of the world).",
         rich_help_panel=SIM, show_default=False)] = None,
-    clips: Annotated[Optional[int], typer.Option(
+    clips: Annotated[int | None, typer.Option(
         help="With --sim: number of clips to record (default: the world's own).",
         rich_help_panel=SIM, show_default=False)] = None,
-    seconds: Annotated[Optional[float], typer.Option(
+    seconds: Annotated[float | None, typer.Option(
         help="With --sim: length of each clip in seconds.", rich_help_panel=SIM, show_default=False)] = None,
     seed: Annotated[int, typer.Option(help="With --sim: random seed (starts, command noise).",
                                       rich_help_panel=SIM)] = 0,

@@ -15,7 +15,7 @@ from imitgp.data.reader import Clip
 from imitgp.data.units import cmps_to_mps, degps_to_radps
 from imitgp.errors import DatasetError
 
-__all__ = ["write_clip_video", "write_clip_csv"]
+__all__ = ["write_clip_csv", "write_clip_video"]
 
 _FOURCC = {".avi": "MJPG", ".mp4": "mp4v", ".mkv": "FFV1"}
 
@@ -44,6 +44,5 @@ def write_clip_csv(clip: Clip, path: str | os.PathLike) -> Path:
     forward, yaw = cmps_to_mps(clip.forward_cmps), degps_to_radps(clip.yaw_degps)
     with open(path, "w", encoding="utf-8") as f:
         f.write("time_s,forward_mps,yaw_radps\n")
-        for t, v, w in zip(clip.times_s, forward, yaw):
-            f.write(f"{t:.6f},{v:.9g},{w:.9g}\n")
+        f.writelines(f"{t:.6f},{v:.9g},{w:.9g}\n" for t, v, w in zip(clip.times_s, forward, yaw))
     return path

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "DATASET_RECORD", "CLIP_RECORD", "CLIP_INDEX_RECORD", "ClipInfo"]
+__all__ = ["CLIP_INDEX_RECORD", "CLIP_RECORD", "DATASET_RECORD", "FORMAT_NAME", "FORMAT_VERSION", "ClipInfo"]
 
 FORMAT_NAME = "imitgp-dataset"
 FORMAT_VERSION = 1

@@ -19,7 +19,7 @@ def _command_ranges(ds: Dataset) -> dict | None:
     if not len(stamps):
         return None
     return {
-        "count": int(len(stamps)),
+        "count": len(stamps),
         "forward_mps": [float(forward.min()), float(forward.max())],
         "yaw_radps": [float(yaw.min()), float(yaw.max())],
         "forward_cmps": [float(mps_to_cmps(forward.min())), float(mps_to_cmps(forward.max()))],

@@ -15,25 +15,25 @@ import cv2
 import numpy as np
 
 __all__ = [
-    "IMAGE_TOPIC",
-    "COMPRESSED_IMAGE_TOPIC",
+    "CAMERA_INFO",
     "CAMERA_INFO_TOPIC",
     "CMD_TOPIC",
-    "ODOM_TOPIC",
+    "COMPRESSED_IMAGE",
+    "COMPRESSED_IMAGE_TOPIC",
     "GOAL_TOPIC",
     "IMAGE",
-    "COMPRESSED_IMAGE",
-    "CAMERA_INFO",
+    "IMAGE_TOPIC",
+    "ODOMETRY",
+    "ODOM_TOPIC",
+    "POINT_STAMPED",
     "TWIST",
     "TWIST_STAMPED",
-    "ODOMETRY",
-    "POINT_STAMPED",
-    "msgdef",
     "header",
-    "stamp_ns",
     "image_to_gray",
-    "yaw_from_quaternion",
+    "msgdef",
     "quaternion_from_yaw",
+    "stamp_ns",
+    "yaw_from_quaternion",
 ]
 
 IMAGE_TOPIC = "/camera/image_raw"

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -37,7 +37,14 @@ from mcap_ros2.decoder import DecoderFactory
 
 from imitgp.data import messages as m
 from imitgp.data.camera import Camera
-from imitgp.data.format import CLIP_INDEX_RECORD, CLIP_RECORD, DATASET_RECORD, FORMAT_NAME, FORMAT_VERSION, ClipInfo
+from imitgp.data.format import (
+    CLIP_INDEX_RECORD,
+    CLIP_RECORD,
+    DATASET_RECORD,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    ClipInfo,
+)
 from imitgp.data.units import m_to_cm, mps_to_cmps, rad_to_deg, radps_to_degps
 from imitgp.errors import DatasetError
 

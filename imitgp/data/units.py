@@ -15,12 +15,12 @@ from numpy.typing import ArrayLike
 
 __all__ = [
     "CM_PER_M",
-    "mps_to_cmps",
     "cmps_to_mps",
-    "radps_to_degps",
     "degps_to_radps",
     "m_to_cm",
+    "mps_to_cmps",
     "rad_to_deg",
+    "radps_to_degps",
 ]
 
 CM_PER_M = 100.0

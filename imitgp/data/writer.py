@@ -21,7 +21,14 @@ from mcap_ros2.writer import Writer
 from imitgp import __version__
 from imitgp.data import messages as m
 from imitgp.data.camera import Camera
-from imitgp.data.format import CLIP_INDEX_RECORD, CLIP_RECORD, DATASET_RECORD, FORMAT_NAME, FORMAT_VERSION, ClipInfo
+from imitgp.data.format import (
+    CLIP_INDEX_RECORD,
+    CLIP_RECORD,
+    DATASET_RECORD,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    ClipInfo,
+)
 
 __all__ = ["DatasetWriter"]
 

@@ -26,7 +26,7 @@ from imitgp.program.tree import GOAL_MAX_YAW, Node, Program, filtered_image_node
 from imitgp.program.types import Kind
 from imitgp.vision.registry import FrameContext
 
-__all__ = ["BatchedResult", "SubtreeCache", "run_batched", "goal_command"]
+__all__ = ["BatchedResult", "SubtreeCache", "goal_command", "run_batched"]
 
 
 @dataclass

@@ -22,7 +22,7 @@ from imitgp.errors import DatasetError, RecipeError
 from imitgp.evaluate.fitness import Evaluation, ImitationFitness
 from imitgp.program.tree import Program
 
-__all__ = ["ClipSet", "load_clips", "make_executor", "SerialExecutor", "ProcessExecutor", "RayExecutor"]
+__all__ = ["ClipSet", "ProcessExecutor", "RayExecutor", "SerialExecutor", "load_clips", "make_executor"]
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from imitgp.data.reader import Clip
 from imitgp.evaluate.batched import SubtreeCache, run_batched
 from imitgp.evaluate.context import clip_context

@@ -25,8 +25,17 @@ from imitgp.program.grammar import Grammar
 from imitgp.program.operators import Limits, crossover, generate_program, mutate
 from imitgp.program.tree import Program
 
-__all__ = ["EvolutionConfig", "Island", "EvolutionState", "initial_population", "breed", "survive",
-           "migrate", "objective_vector", "front_of"]
+__all__ = [
+    "EvolutionConfig",
+    "EvolutionState",
+    "Island",
+    "breed",
+    "front_of",
+    "initial_population",
+    "migrate",
+    "objective_vector",
+    "survive",
+]
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,7 @@ from imitgp.program.grammar import GRAMMAR_DIR, Grammar, load_grammar
 from imitgp.program.operators import Limits, annotate_program
 from imitgp.program.tree import Program
 
-__all__ = ["RunInterrupted", "GenerationReport", "prepare", "evolve", "load_front"]
+__all__ = ["GenerationReport", "RunInterrupted", "evolve", "load_front", "prepare"]
 
 CHECKPOINT_FORMAT = "imitgp-checkpoint"
 CHECKPOINT_VERSION = 1

@@ -34,7 +34,7 @@ from imitgp.errors import GrammarError
 from imitgp.program.types import Kind
 from imitgp.vision.registry import Primitive, get
 
-__all__ = ["Rule", "Grammar", "load_grammar", "GRAMMAR_DIR", "KIND_OF_SYMBOL"]
+__all__ = ["GRAMMAR_DIR", "KIND_OF_SYMBOL", "Grammar", "Rule", "load_grammar"]
 
 GRAMMAR_DIR = Path(__file__).resolve().parents[2] / "recipes" / "grammars"
 _TOLERANCE = 1e-6

@@ -22,7 +22,7 @@ from imitgp.errors import ProgramError
 from imitgp.program.grammar import Grammar, Rule
 from imitgp.program.tree import GOAL_PARAMS, STRUCTURES, Node, Program
 
-__all__ = ["Limits", "generate", "generate_program", "annotate", "annotate_program", "crossover", "mutate"]
+__all__ = ["Limits", "annotate", "annotate_program", "crossover", "generate", "generate_program", "mutate"]
 
 
 @dataclass(frozen=True)

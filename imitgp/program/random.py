@@ -12,10 +12,10 @@ import numpy as np
 
 from imitgp.program.tree import Node, Program
 from imitgp.program.types import Kind
-from imitgp.vision.registry import Primitive, get
 from imitgp.vision.registry import REGISTRY as _REGISTRY
+from imitgp.vision.registry import Primitive, get
 
-__all__ = ["random_tree", "random_program"]
+__all__ = ["random_program", "random_tree"]
 
 # Terminals that need a context the command structure does not give.
 _CONTEXT_TERMINALS = {"previouslyFilteredImage"}

@@ -39,13 +39,13 @@ from imitgp.vision import registry as _registry
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
-    "STRUCTURES",
     "GOAL_PARAMS",
+    "STRUCTURES",
     "Node",
     "Program",
+    "filtered_image_node",
     "node",
     "walk",
-    "filtered_image_node",
 ]
 
 FORMAT_NAME = "imitgp-program"

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Kind", "Param", "Normal", "Uniform", "Choice", "WindowPairs", "Window"]
+__all__ = ["Choice", "Kind", "Normal", "Param", "Uniform", "Window", "WindowPairs"]
 
 _RESAMPLE_TRIES = 64
 

@@ -7,7 +7,7 @@ scalar operators and terminals: each one decorated function registered in
 
 from imitgp.vision.registry import REGISTRY, FrameContext, Primitive, get, primitive
 
-__all__ = ["REGISTRY", "FrameContext", "Primitive", "get", "primitive", "all_primitives"]
+__all__ = ["REGISTRY", "FrameContext", "Primitive", "all_primitives", "get", "primitive"]
 
 
 def all_primitives() -> dict[str, Primitive]:

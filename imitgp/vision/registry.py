@@ -37,16 +37,16 @@ import numpy as np
 from imitgp.program.types import Kind, Param
 
 __all__ = [
-    "Image",
-    "Flow",
-    "Real",
+    "REGISTRY",
     "Bool",
     "Command",
+    "Flow",
     "FrameContext",
+    "Image",
     "Primitive",
-    "primitive",
-    "REGISTRY",
+    "Real",
     "get",
+    "primitive",
 ]
 
 Image = Annotated[np.ndarray, Kind.IMAGE]

@@ -11,7 +11,6 @@ import pytest
 
 from imitgp import __version__
 from imitgp.data import Dataset
-
 from tests.conftest import write_clips, write_commands_csv, write_video
 
 

@@ -9,7 +9,6 @@ from imitgp.data import Dataset
 from imitgp.data.importers._common import ClipPlan
 from imitgp.data.importers.video import import_video, read_commands_csv
 from imitgp.errors import ImportSourceError
-
 from tests.conftest import write_commands_csv, write_video
 
 

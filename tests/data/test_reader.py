@@ -10,7 +10,6 @@ from mcap_ros2.decoder import DecoderFactory
 from imitgp.data import Camera, Dataset, DatasetWriter
 from imitgp.data.reader import DatasetWarning
 from imitgp.errors import DatasetError
-
 from tests.conftest import write_clips
 
 
@@ -156,19 +155,18 @@ def test_plain_ros2_file_without_clip_records_is_one_clip_and_can_be_cut(tmp_pat
                 "header": m.header(t, "cam"), "height": 2, "width": 3, "encoding": "rgb8",
                 "is_bigendian": 0, "step": 9, "data": bytes([i] * 18)}, log_time=t)
         w.finish()
-    with pytest.warns(DatasetWarning, match="CameraInfo"):
-        with Dataset.open(path) as ds:
-            assert ds.format_version is None
-            assert (ds.image_topic, ds.cmd_topic) == ("/cam/img", "/robot/cmd")
-            assert [(c.name, c.frames) for c in ds.clips] == [("all", 40)]
-            pieces = ds.cut(seconds=1.5)
-            assert [(p.name, p.frames) for p in pieces] == [("all/000", 15), ("all/001", 15)]
-            ranges = ds.cut(ranges=[(0.0, 1.0), (2.0, 2.5)])
-            assert [p.frames for p in ranges] == [10, 5]
-            clip = ds.clip(pieces[1])
-            assert clip.frames.shape == (15, 2, 3)
-            assert clip.frames[0, 0, 0] == 15  # rgb8 of equal channels -> the same gray
-            np.testing.assert_allclose(clip.forward_cmps, 50.0)
+    with pytest.warns(DatasetWarning, match="CameraInfo"), Dataset.open(path) as ds:
+        assert ds.format_version is None
+        assert (ds.image_topic, ds.cmd_topic) == ("/cam/img", "/robot/cmd")
+        assert [(c.name, c.frames) for c in ds.clips] == [("all", 40)]
+        pieces = ds.cut(seconds=1.5)
+        assert [(p.name, p.frames) for p in pieces] == [("all/000", 15), ("all/001", 15)]
+        ranges = ds.cut(ranges=[(0.0, 1.0), (2.0, 2.5)])
+        assert [p.frames for p in ranges] == [10, 5]
+        clip = ds.clip(pieces[1])
+        assert clip.frames.shape == (15, 2, 3)
+        assert clip.frames[0, 0, 0] == 15  # rgb8 of equal channels -> the same gray
+        np.testing.assert_allclose(clip.forward_cmps, 50.0)
 
 
 def test_resize_changes_frames_and_camera_together(tmp_path):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,7 +16,6 @@ from imitgp.data import Dataset
 from imitgp.evaluate.fitness import ImitationFitness
 from imitgp.evolve.run import evolve
 from imitgp.program.tree import Program
-
 from tests.evolve.conftest import write_recipe
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,6 @@ from imitgp.errors import ProgramError
 from imitgp.program.grammar import load_grammar
 from imitgp.program.operators import Limits, annotate_program, crossover, generate_program, mutate
 from imitgp.program.tree import Program, node
-from pathlib import Path
 
 GRAMMARS = {"command": load_grammar("command")}
 REFERENCE = Path(__file__).resolve().parents[2] / "recipes" / "programs" / "reference-flow-balance.json"

@@ -20,15 +20,15 @@ from imitgp.data.writer import DatasetWriter
 from imitgp.errors import ImportSourceError
 
 __all__ = [
-    "DEFAULT_SIZE",
     "COVERAGE_TOLERANCE_S",
+    "DEFAULT_SIZE",
     "ClipPlan",
     "ImportSummary",
-    "to_gray",
     "fit_frame",
-    "plan_clips",
-    "write_dataset",
     "parse_size",
+    "plan_clips",
+    "to_gray",
+    "write_dataset",
 ]
 
 DEFAULT_SIZE = (320, 160)

@@ -25,7 +25,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 from collections.abc import Iterator
 from pathlib import Path
 
-import cv2  # noqa: E402
+import cv2
 import numpy as np
 
 from imitgp.data.camera import Camera
@@ -39,7 +39,7 @@ from imitgp.data.importers._common import (
 )
 from imitgp.errors import ImportSourceError
 
-__all__ = ["CSV_COLUMNS", "read_commands_csv", "import_video", "open_video", "video_frames"]
+__all__ = ["CSV_COLUMNS", "import_video", "open_video", "read_commands_csv", "video_frames"]
 
 CSV_COLUMNS = ("time_s", "forward_mps", "yaw_radps")
 
