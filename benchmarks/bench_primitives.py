@@ -7,13 +7,13 @@ all measured in this run, with the batched/bare ratio. Goals (issue 3): batched
 within 1.3x of the bare kernel for every spatial and temporal primitive;
 Horn-Schunck <= 5 ms and block matching <= 1.5 ms per frame.
 
-Run: ``python benchmarks/bench_primitives.py [--repeat 5]``.
+Times are the minimum over repeats, the three ways measured alternately.
+Run: ``python benchmarks/bench_primitives.py [--repeat 15]``.
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import cv2
@@ -69,18 +69,21 @@ def clip_frames() -> list[np.ndarray]:
     return [np.ascontiguousarray(base[:, 4 * t:4 * t + W]) for t in range(T)]
 
 
-def timed(fn, repeat: int) -> float:
-    samples = []
+def timed_together(fns, repeat: int) -> list[float]:
+    """Per-frame time of each function, run alternately (so drifts in machine load and
+    memory state hit all alike); the minimum over repeats, as timeit advises."""
+    samples = [[] for _ in fns]
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - t0)
-    return statistics.median(samples) / T
+        for fn, out in zip(fns, samples):
+            t0 = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t0)
+    return [min(s) / T for s in samples]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=15)
     args = parser.parse_args()
     frames = clip_frames()
     camera = Camera.from_hfov(W, H, 100.0)
@@ -98,21 +101,26 @@ def main() -> None:
         for kind in spec.inputs:
             inputs.append({"IMAGE": frames, "FLOW": the_flow, "REAL": series,
                            "BOOL": series > 0}[kind.value])
-        batched = timed(lambda: apply_clip(spec, params, inputs, ctx, T), args.repeat)
+        def batched_run():
+            return apply_clip(spec, params, inputs, ctx, T)
 
         def streaming():
             state = {}
             for t in range(T):
                 apply_step(spec, params, [x[t] for x in inputs], ctx.at(t), state, "k")
 
-        stream = timed(streaming, args.repeat)
         bare_fn = BARE.get(name)
-        if bare_fn is None:  # scalar ops: the numpy expression on the whole series
+        if bare_fn is None:  # scalar ops: no separate kernel to compare with
+            batched, stream = timed_together([batched_run, streaming], args.repeat)
             bare = float("nan")
-        elif name in PAIRS:
-            bare = timed(lambda: [bare_fn(inputs[0][max(t - 1, 0)], inputs[0][t]) for t in range(T)], args.repeat)
         else:
-            bare = timed(lambda: [bare_fn(inputs[0][t]) for t in range(T)], args.repeat)
+            if name in PAIRS:
+                def bare_run():
+                    return [bare_fn(inputs[0][max(t - 1, 0)], inputs[0][t]) for t in range(T)]
+            else:
+                def bare_run():
+                    return [bare_fn(inputs[0][t]) for t in range(T)]
+            batched, stream, bare = timed_together([batched_run, streaming, bare_run], args.repeat)
         ratio = batched / bare if bare == bare else float("nan")
         rows.append((name, spec.symbol, batched, stream, bare, ratio))
         print(f"{name:24s} {batched * 1e6:10.1f} {stream * 1e6:10.1f} {bare * 1e6:10.1f} {ratio:6.2f}")

@@ -1,0 +1,231 @@
+"""The report's pictures, drawn with matplotlib's Agg backend (no display needed).
+
+Every figure has a fixed size in pixels (:data:`SIZES`, at :data:`DPI`), so a test can
+check what was written: ``commands`` grows by :data:`COMMANDS_ROW_INCHES` per clip.
+F and Y are formula (3)'s errors (cm/s, deg/s); fronts and objective curves use log
+axes, as they span decades.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from imitgp.errors import ImitgpError
+
+if TYPE_CHECKING:
+    from imitgp.view.report import ClipCommands, RunRecord
+
+__all__ = ["DPI", "SIZES", "COMMANDS_ROW_INCHES", "figure_pixels", "pick_generations", "fronts_figure",
+           "island_fronts_figure", "objectives_figure", "commands_figure"]
+
+DPI = 100
+SIZES = {"fronts": (9.0, 6.5), "fronts_by_island": (12.0, 8.0), "objectives": (12.0, 5.0),
+         "commands": (12.0, 1.0)}  # inches; commands: + COMMANDS_ROW_INCHES per clip
+COMMANDS_ROW_INCHES = 2.6
+MAX_GENERATIONS_SHOWN = 7
+RECORDED = "#222222"
+EVOLVED = "#d62728"
+VALIDATION = "#d62728"
+ALL = "#000000"
+F_LABEL = "F: forward error (cm/s)"
+Y_LABEL = "Y: yaw error (deg/s)"
+
+
+def figure_pixels(name: str, clips: int = 0) -> tuple[int, int]:
+    """(width, height) in pixels of a picture."""
+    width, height = SIZES[name]
+    if name == "commands":
+        height += COMMANDS_ROW_INCHES * max(clips, 1)
+    return round(width * DPI), round(height * DPI)
+
+
+def _pyplot() -> Any:
+    try:
+        import matplotlib
+    except ImportError:
+        raise ImitgpError("the report needs matplotlib: pip install 'imitgp[viewer]'") from None
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    plt = _pyplot()
+    fig.savefig(path, dpi=DPI)  # no bbox_inches: the size stays what SIZES says
+    plt.close(fig)
+    return path
+
+
+def pick_generations(last: int, count: int = MAX_GENERATIONS_SHOWN) -> list[int]:
+    """About ``count`` generations spread from 0 to ``last``, denser at the start (where
+    the fronts move most, sec. 5 of the paper), always with 0 and ``last``."""
+    if last <= 0:
+        return [0]
+    if last + 1 <= count:
+        return list(range(last + 1))
+    spread = np.unique(np.round(last * np.linspace(0.0, 1.0, count) ** 1.6).astype(int))
+    return sorted({0, last, *spread.tolist()})
+
+
+def _plain_log_ticks(ax: Any, *axes: str) -> None:
+    """Log axes labelled 30, 100, 300 rather than 3x10^1, 10^2, 3x10^2."""
+    from matplotlib.ticker import FuncFormatter
+
+    formatter = FuncFormatter(lambda value, _: f"{value:g}")
+    for name in axes:
+        axis = ax.xaxis if name == "x" else ax.yaxis
+        axis.set_major_formatter(formatter)
+
+        def minor(value: float, _: Any, axis: Any = axis) -> str:
+            lo, hi = sorted(axis.get_view_interval())
+            narrow = lo > 0 and math.log10(hi / lo) < 2.5  # label 2 and 5 when few decades show
+            return f"{value:g}" if narrow and f"{value:.1e}"[0] in "25" else ""
+
+        axis.set_minor_formatter(FuncFormatter(minor))
+
+
+def _colors(plt: Any, generations: list[int], last: int) -> dict[int, Any]:
+    cmap = plt.get_cmap("viridis")
+    return {g: cmap(0.9 * g / last if last else 0.0) for g in generations}
+
+
+def _draw_fronts(ax: Any, fronts: list, generations: list[int], colors: dict, *, legend: bool) -> bool:
+    drawn = False
+    for g in generations:
+        front = fronts[g]
+        if not len(front):
+            continue
+        ax.step(front.F, front.Y, where="post", color=colors[g], alpha=0.6, linewidth=1.2)
+        ax.plot(front.F, front.Y, "o", color=colors[g], markersize=5, markeredgecolor="white",
+                markeredgewidth=0.5, label=f"generation {g} ({len(front)})")
+        drawn = True
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    _plain_log_ticks(ax, "x", "y")
+    ax.grid(True, which="major", alpha=0.35)
+    ax.grid(True, which="minor", alpha=0.12)
+    if legend and drawn:
+        ax.legend(title="front at (members)", fontsize=8, title_fontsize=8, loc="upper right")
+    return drawn
+
+
+def _mark_best(ax: Any, record: RunRecord) -> None:
+    best = record.best
+    if best is None:
+        return
+    F, Y = best.objectives.get("F"), best.objectives.get("Y")
+    if isinstance(F, (int, float)) and isinstance(Y, (int, float)) and F > 0 and Y > 0:
+        ax.plot([F], [Y], "*", color="#ff7f0e", markersize=16, markeredgecolor="black", zorder=5,
+                label=f"best.json: F {F:.3g}, Y {Y:.3g}")
+
+
+def fronts_figure(record: RunRecord, path: Path) -> Path:
+    """The all-island front at a few generations, coloured by generation (Fig. 6)."""
+    plt = _pyplot()
+    fronts = record.fronts()
+    last = int(record.generations[-1])
+    generations = pick_generations(last)
+    fig, ax = plt.subplots(figsize=SIZES["fronts"], layout="constrained")
+    drawn = _draw_fronts(ax, fronts, generations, _colors(plt, generations, last), legend=False)
+    _mark_best(ax, record)
+    if drawn:
+        fig.legend(title="all-island front\nat (members)", fontsize=9, title_fontsize=9, loc="outside right upper")
+    else:
+        ax.text(0.5, 0.5, "no program evaluated successfully", ha="center", transform=ax.transAxes)
+    name = record.info.get("name") or record.path.name
+    ax.set_title(f"Pareto fronts by generation, all {len(record.islands)} islands: {name} "
+                 f"({record.evaluations} evaluations)")
+    ax.set_xlabel(F_LABEL + ", log")
+    ax.set_ylabel(Y_LABEL + ", log")
+    return _save(fig, path)
+
+
+def island_fronts_figure(record: RunRecord, path: Path) -> Path:
+    """One panel per island, the same generations, shared axes."""
+    plt = _pyplot()
+    islands = record.islands
+    last = int(record.generations[-1])
+    generations = pick_generations(last)
+    colors = _colors(plt, generations, last)
+    columns = min(len(islands), 2 if len(islands) <= 4 else 3)
+    rows = math.ceil(len(islands) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=SIZES["fronts_by_island"], layout="constrained",
+                             sharex=True, sharey=True, squeeze=False)
+    for ax, island in zip(axes.flat, islands):
+        _draw_fronts(ax, record.fronts(island), generations, colors, legend=False)
+        ax.set_title(f"island {island}", fontsize=10)
+    for ax in axes.flat[len(islands):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel(F_LABEL)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(Y_LABEL)
+    handles = [plt.Line2D([], [], marker="o", color=colors[g], linestyle="-", label=f"generation {g}")
+               for g in generations]
+    fig.legend(handles=handles, loc="outside right upper", fontsize=9, title="front at")
+    fig.suptitle("Pareto fronts by island (individuals first evaluated there; log-log)")
+    return _save(fig, path)
+
+
+def objectives_figure(record: RunRecord, path: Path) -> Path:
+    """Best F and best Y over generations: each island, all islands, validation."""
+    from imitgp.view.report import ALL_ISLANDS
+
+    plt = _pyplot()
+    curves = record.curves()
+    gens = curves.generations
+    fig, axes = plt.subplots(1, 2, figsize=SIZES["objectives"], layout="constrained")
+    cmap = plt.get_cmap("tab10")
+    for ax, best, validation, label in ((axes[0], curves.best_F, curves.validation_F, F_LABEL),
+                                        (axes[1], curves.best_Y, curves.validation_Y, Y_LABEL)):
+        # All islands underneath, wide and light, so an island on it stays visible.
+        ax.plot(gens, best[ALL_ISLANDS], color=ALL, linewidth=5.0, alpha=0.3, label="all islands", zorder=1)
+        for k, island in enumerate(record.islands):
+            ax.plot(gens, best[island], color=cmap(k % 10), linewidth=1.4, label=f"island {island}", zorder=2)
+        if np.isfinite(validation).any():
+            ax.plot(gens, validation, color=VALIDATION, linewidth=2.0, linestyle="--", marker=".",
+                    label="validation (front's best)")
+        positive = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in (*best.values(), validation)])
+        if len(positive):
+            ax.set_yscale("log")
+            _plain_log_ticks(ax, "y")
+        ax.set_xlabel("generation")
+        ax.set_ylabel(f"lowest {label}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.set_xlim(gens[0], max(gens[-1], 1))
+    fig.legend(*axes[1].get_legend_handles_labels(), loc="outside right upper", fontsize=9)
+    axes[0].set_title("best F so far")
+    axes[1].set_title("best Y so far")
+    fig.suptitle(f"Objectives over generations (train clips{', and validation' if record.validation_clips else ''})")
+    return _save(fig, path)
+
+
+def commands_figure(commands: list[ClipCommands], path: Path) -> Path:
+    """Recorded vs evolved forward and yaw on each clip, one row per clip."""
+    plt = _pyplot()
+    width, height = SIZES["commands"]
+    fig, axes = plt.subplots(len(commands), 2, figsize=(width, height + COMMANDS_ROW_INCHES * len(commands)),
+                             layout="constrained", squeeze=False, sharex="row")
+    for index, (row, clip) in enumerate(zip(axes, commands)):
+        for ax, recorded, evolved, quantity, unit, score in (
+                (row[0], clip.recorded_forward, clip.forward, "forward", "cm/s", clip.F),
+                (row[1], clip.recorded_yaw, clip.yaw, "yaw", "deg/s", clip.Y)):
+            ax.plot(clip.times_s, recorded, color=RECORDED, linewidth=1.8, label="recorded")
+            ax.plot(clip.times_s, evolved, color=EVOLVED, linewidth=1.4, label="evolved (best.json)")
+            ax.axhline(0.0, color="gray", linewidth=0.6, alpha=0.6)
+            ax.set_ylabel(f"{quantity} ({unit})")
+            letter = "F" if quantity == "forward" else "Y"
+            shown = f"{score:.3g}" if math.isfinite(score) else "invalid"
+            ax.set_title(f"{clip.clip} ({clip.which}): {quantity}, {letter} = {shown} {unit}", fontsize=10)
+            ax.grid(True, alpha=0.3)
+            if index == 0:
+                ax.legend(fontsize=8, loc="best")
+    for ax in axes[-1]:
+        ax.set_xlabel("time in clip (s)")
+    fig.suptitle("Recorded vs evolved commands (yaw: left positive)")
+    return _save(fig, path)
