@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -13,7 +13,7 @@ from imitgp.cli._console import info
 def report(
     run_dir: Annotated[Path, typer.Argument(help="The run directory (imitgp evolve --out DIR).",
                                             show_default=False)],
-    out: Annotated[Optional[Path], typer.Option(
+    out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="Where to write the report. Default: RUN_DIR/report.", show_default=False)] = None,
     clips: Annotated[int, typer.Option(
         min=0, help="Plot best.json's commands on this many clips (validation clips first); "

@@ -19,8 +19,17 @@ from imitgp.errors import ImitgpError
 if TYPE_CHECKING:
     from imitgp.view.report import ClipCommands, RunRecord
 
-__all__ = ["DPI", "SIZES", "COMMANDS_ROW_INCHES", "figure_pixels", "pick_generations", "fronts_figure",
-           "island_fronts_figure", "objectives_figure", "commands_figure"]
+__all__ = [
+    "COMMANDS_ROW_INCHES",
+    "DPI",
+    "SIZES",
+    "commands_figure",
+    "figure_pixels",
+    "fronts_figure",
+    "island_fronts_figure",
+    "objectives_figure",
+    "pick_generations",
+]
 
 DPI = 100
 SIZES = {"fronts": (9.0, 6.5), "fronts_by_island": (12.0, 8.0), "objectives": (12.0, 5.0),
@@ -29,7 +38,7 @@ COMMANDS_ROW_INCHES = 2.6
 MAX_GENERATIONS_SHOWN = 7
 RECORDED = "#222222"
 EVOLVED = "#d62728"
-VALIDATION = "#d62728"
+VALIDATION = "#000000"  # dashed: apart from the islands (tab10) and "all" (wide gray)
 ALL = "#000000"
 F_LABEL = "F: forward error (cm/s)"
 Y_LABEL = "Y: yaw error (deg/s)"

@@ -46,8 +46,18 @@ from imitgp.errors import DatasetError, ImitgpError, ProgramError, RecipeError
 from imitgp.evolve.nsga2 import non_dominated_sort
 from imitgp.program.tree import Program
 
-__all__ = ["Front", "Curves", "RunRecord", "Report", "load_run", "commands_on_clips", "ClipCommands",
-           "write_report", "ALL_ISLANDS", "VALIDATION"]
+__all__ = [
+    "ALL_ISLANDS",
+    "VALIDATION",
+    "ClipCommands",
+    "Curves",
+    "Front",
+    "Report",
+    "RunRecord",
+    "commands_on_clips",
+    "load_run",
+    "write_report",
+]
 
 ALL_ISLANDS = -1  # the island number of the all-island front
 VALIDATION = "validation"
@@ -490,14 +500,14 @@ def _facts(record: RunRecord) -> list[tuple[str, str]]:
         ("dataset", f"`{info.get('dataset') or '—'}`"),
         ("train clips", f"{len(record.train_clips)}: {', '.join(record.train_clips) or '—'}"),
         ("validation clips", f"{len(record.validation_clips)}: {', '.join(record.validation_clips) or '—'}"),
-        ("structure", f"{structure.get('kind', '—')} (max depth {structure.get('max_depth', '—')}, "
-                      f"max size {structure.get('max_size', '—')})"),
+        ("structure", (f"{structure.get('kind', '—')} (max depth {structure.get('max_depth', '—')}, "
+                      f"max size {structure.get('max_size', '—')})")),
         ("islands x population", f"{len(record.islands)} x {evolution.get('population', '—')}"),
         ("objectives", "F, Y" + (", size" if record.size_objective else "") +
          f"; selected by lowest {recipe.get('objectives', {}).get('select', 'Y')}"),
         ("generations", str(int(record.generations[-1]) if len(record.generations) else 0)),
-        ("evaluations", f"{record.evaluations} (train)"
-                        f" + {int((record.history['set'] == VALIDATION).sum())} (validation)"),
+        ("evaluations", (f"{record.evaluations} (train)"
+                        f" + {int((record.history['set'] == VALIDATION).sum())} (validation)")),
         ("failed evaluations", str(int((~np.isfinite(record.history["Y"][record._train()])).sum()))),
         ("evaluation time", _duration(float(np.nansum(record.history["seconds"])))),
         ("wall time", _duration(record.wall_seconds)),
@@ -532,26 +542,26 @@ def _markdown(record: RunRecord, pictures: dict[str, Path], out: Path, commands:
                   f"| train clips | {_number(objectives.get('F'))} | {_number(objectives.get('Y'))} |"]
         if validation:
             lines.append(f"| validation clips | {_number(validation.get('F'))} | {_number(validation.get('Y'))} |")
-        lines += ["", f"{best.structure} structure, {best.size} nodes, depth {best.depth}, hash `{best.hash}`, "
-                      f"generation {best.provenance.get('generation', '—')}.", "",
+        lines += ["", (f"{best.structure} structure, {best.size} nodes, depth {best.depth}, hash `{best.hash}`, "
+                      f"generation {best.provenance.get('generation', '—')}."), "",
                   "```text", best.pretty(), "```"]
     lines += ["", "## Pareto fronts", "",
-              "Non-dominated F (forward error, cm/s) vs Y (yaw error, deg/s) on the training clips, "
+              ("Non-dominated F (forward error, cm/s) vs Y (yaw error, deg/s) on the training clips, "
               "log-log, at a few generations (after Fig. 6 of the paper); lower left is better. "
               "The star is the selected controller. Fronts are rebuilt from `history.parquet`: at "
               "generation g, the non-dominated set of the individuals evaluated up to g (an island "
-              "counts only the programs first evaluated on it, so migrants are missing from its panel).",
+              "counts only the programs first evaluated on it, so migrants are missing from its panel)."),
               "", f"![Pareto fronts by generation]({link('fronts')})", "",
               f"![Pareto fronts by island]({link('fronts_by_island')})", "",
               "## Objectives over generations", "",
-              "Lowest F and Y evaluated so far, per island and over all islands; the validation curve is "
+              ("Lowest F and Y evaluated so far, per island and over all islands; the validation curve is "
               "the best of the front's members on the validation clips at each generation (when it rises "
-              "while the training curve falls, the programs over-learn).", "",
+              "while the training curve falls, the programs over-learn)."), "",
               f"![Objectives over generations]({link('objectives')})", ""]
     lines += ["## Commands: recorded vs evolved", ""]
     if commands:
-        lines += [f"`best.json` on {len(commands)} clip{'s' if len(commands) != 1 else ''} (validation clips "
-                  "first): recorded in black, evolved in red.", "",
+        lines += [(f"`best.json` on {len(commands)} clip{'s' if len(commands) != 1 else ''} (validation clips "
+                  "first): recorded in black, evolved in red."), "",
                   "| clip | set | frames | F (cm/s) | Y (deg/s) |", "|---|---|---:|---:|---:|"]
         lines += [f"| {c.clip} | {c.which} | {len(c.times_s)} | {_number(c.F)} | {_number(c.Y)} |"
                   + (f" invalid: {c.error}" if c.error else "") for c in commands]
@@ -560,8 +570,8 @@ def _markdown(record: RunRecord, pictures: dict[str, Path], out: Path, commands:
         lines += [note or "Left out (--clips 0).", ""]
     lines += ["## How to look further", "",
               "- `imitgp inspect RUN/best.json --rerun`: every node of the controller, frame by frame.",
-              "- `imitgp report RUN --rrd`: this run in the Rerun viewer (fronts and objectives on a "
-              "`generation` timeline), written to `run.rrd` here; docs/report.md.", ""]
+              ("- `imitgp report RUN --rrd`: this run in the Rerun viewer (fronts and objectives on a "
+              "`generation` timeline), written to `run.rrd` here; docs/report.md."), ""]
     return "\n".join(lines)
 
 
@@ -584,6 +594,11 @@ def write_report(run_dir: str | Path, out: str | Path | None = None, *, clips: i
         Not a run directory, or damaged files.
     DatasetError
         The dataset the run used is gone (with ``clips > 0``).
+
+    Notes
+    -----
+    A run still going (no ``best.json``) gets its fronts and curves, and a note instead
+    of the commands.
     """
     from imitgp.view import _plots
 
@@ -593,7 +608,11 @@ def write_report(run_dir: str | Path, out: str | Path | None = None, *, clips: i
         target.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise ImitgpError(f"{target}: cannot create the report directory ({error.strerror})") from None
-    commands = commands_on_clips(record, clips)
+    note = None
+    if record.best is None:  # a run still going: its fronts and curves, no commands yet
+        commands, note = [], "No `best.json` yet (the run has not finished): no commands to plot."
+    else:
+        commands = commands_on_clips(record, clips)
     pictures = {
         "fronts": _plots.fronts_figure(record, target / "fronts.png"),
         "fronts_by_island": _plots.island_fronts_figure(record, target / "fronts_by_island.png"),
@@ -602,5 +621,5 @@ def write_report(run_dir: str | Path, out: str | Path | None = None, *, clips: i
     if commands:
         pictures["commands"] = _plots.commands_figure(commands, target / "commands.png")
     markdown = target / "report.md"
-    markdown.write_text(_markdown(record, pictures, target, commands, None))
+    markdown.write_text(_markdown(record, pictures, target, commands, note))
     return Report(markdown, pictures)

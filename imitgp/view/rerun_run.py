@@ -38,6 +38,7 @@ Positions in the front views: with ``scale="log"`` (the default) a point is
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -52,8 +53,21 @@ if TYPE_CHECKING:
     import rerun as rr
     import rerun.blueprint as rrb
 
-__all__ = ["GENERATION", "FRONT", "EVALUATED", "OBJECTIVES", "BEST", "SELECTED", "RUN_SUMMARY", "WORLD",
-           "front_entity", "front_positions", "log_run", "inspect_run", "run_blueprint"]
+__all__ = [
+    "BEST",
+    "EVALUATED",
+    "FRONT",
+    "GENERATION",
+    "OBJECTIVES",
+    "RUN_SUMMARY",
+    "SELECTED",
+    "WORLD",
+    "front_entity",
+    "front_positions",
+    "inspect_run",
+    "log_run",
+    "run_blueprint",
+]
 
 GENERATION = "generation"
 FRONT = "run/front"
@@ -108,7 +122,7 @@ def _staircase(positions: np.ndarray) -> np.ndarray:
     if len(positions) < 2:
         return positions
     points = [positions[0]]
-    for previous, current in zip(positions[:-1], positions[1:]):
+    for previous, current in itertools.pairwise(positions):
         points += [np.array([current[0], previous[1]]), current]
     return np.asarray(points)
 
@@ -176,8 +190,8 @@ def _best_text(record: RunRecord, best: Any, generation: int) -> str:
         chosen = record.best is not None and record.best.hash == best.hash
         lines += ["", "This is `best.json`." if chosen else "", "```text", program.pretty(), "```"]
     else:
-        lines += ["", "(Its tree is not kept: the run directory holds the programs of the last "
-                      "generation only.)"]
+        lines += ["", ("(Its tree is not kept: the run directory holds the programs of the last "
+                      "generation only.)")]
     return "\n".join(lines)
 
 
@@ -185,9 +199,9 @@ def _summary_text(record: RunRecord) -> str:
     from imitgp.view.report import _facts
 
     lines = ["# Run", "", "| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in _facts(record)]
-    lines += ["", "Fronts: the non-dominated (F, Y) of the individuals evaluated up to each generation, "
+    lines += ["", ("Fronts: the non-dominated (F, Y) of the individuals evaluated up to each generation, "
                   "per island (programs count on the island that first evaluated them) and over all "
-                  "islands. Positions are (log10 F, -log10 Y) in the log view: lower left is better."]
+                  "islands. Positions are (log10 F, -log10 Y) in the log view: lower left is better.")]
     return "\n".join(lines)
 
 
@@ -201,8 +215,8 @@ def _selected_text(record: RunRecord) -> str:
              f"| train clips | {_number(objectives.get('F'))} | {_number(objectives.get('Y'))} |"]
     if validation:
         lines.append(f"| validation clips | {_number(validation.get('F'))} | {_number(validation.get('Y'))} |")
-    lines += ["", f"{best.size} nodes, depth {best.depth}, hash `{best.hash}`, generation "
-                  f"{best.provenance.get('generation', '—')}", "", "```text", best.pretty(), "```"]
+    lines += ["", (f"{best.size} nodes, depth {best.depth}, hash `{best.hash}`, generation "
+                  f"{best.provenance.get('generation', '—')}"), "", "```text", best.pretty(), "```"]
     return "\n".join(lines)
 
 

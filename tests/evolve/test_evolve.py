@@ -143,3 +143,23 @@ def test_cli_evolve_and_eval_on_a_tiny_recipe(tmp_path, balance_dataset):
     again = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r"],
                            capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "not empty" in again.stderr
+
+
+def test_early_stopping_ends_the_run_when_validation_stalls(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=60, param=0.0)
+    recipe.write_text(recipe.read_text().replace("[objectives]", "[objectives]\nearly_stopping = 2"))
+    run = evolve(recipe, out=tmp_path / "run")
+    info = json.loads((run / "run.json").read_text())
+    assert info["status"] == "finished" and info["generations"] < 60
+    assert json.loads((run / "checkpoint.json").read_text())["stale"] >= 2
+
+
+@pytest.mark.parametrize("structure", ["restricted", "free"])
+def test_other_structures_evolve(tmp_path, balance_dataset, structure):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=2)
+    recipe.write_text(recipe.read_text().replace('kind = "command"', f'kind = "{structure}"'))
+    run = evolve(recipe, out=tmp_path / "run")
+    best = Program.load(run / "best.json")
+    assert best.structure == structure
+    if structure == "restricted":
+        assert set(best.trees) == {"detection", "command"} and set(best.params) == {"goal_speed", "goal_gain"}

@@ -16,6 +16,8 @@ import pytest
 pytest.importorskip("rerun")
 pytest.importorskip("matplotlib")
 
+import itertools
+
 import cv2
 from rerun.chunk import RrdReader
 
@@ -82,7 +84,7 @@ def test_fronts_never_get_worse(run_dir):
     for island in [ALL_ISLANDS, *record.islands]:
         fronts = record.fronts(island)
         assert len(fronts) == GENERATIONS + 1
-        for before, after in zip(fronts, fronts[1:]):
+        for before, after in itertools.pairwise(fronts):
             # every point of the earlier front is weakly dominated by one of the later front
             for f, y in zip(before.F, before.Y):
                 assert ((after.F <= f) & (after.Y <= y)).any()
@@ -184,7 +186,7 @@ def test_report_without_the_dataset_is_a_dataset_error(run_dir, tmp_path):
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "imitgp", *args], capture_output=True, text=True, cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "imitgp", *args], check=False, capture_output=True, text=True, cwd=ROOT,
                           env={**os.environ, "COLUMNS": "200"}, timeout=120)
 
 
@@ -197,3 +199,13 @@ def test_cli_report_writes_the_report(run_dir, tmp_path):
     assert (out / "report.md").is_file() and (out / "commands.png").is_file()
     failed = _cli("report", str(tmp_path / "nothing"))
     assert failed.returncode == 2 and failed.stderr.count("\n") == 1 and "no such run directory" in failed.stderr
+
+
+def test_report_of_a_run_without_best_json_has_fronts_and_a_note(run_dir, tmp_path):
+    copy = tmp_path / "running"
+    copy.mkdir()
+    for name in ("history.parquet", "run.json", "recipe.toml", "checkpoint.json"):
+        (copy / name).write_bytes((run_dir / name).read_bytes())
+    written = write_report(copy)
+    assert set(written.pictures) == {"fronts", "fronts_by_island", "objectives"}
+    assert "No `best.json` yet" in written.markdown.read_text()
