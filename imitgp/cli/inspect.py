@@ -55,9 +55,43 @@ def _cell(value: float) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.4g}"
 
 
+def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, as_json: bool) -> None:
+    """A run directory: the Rerun run view, or (no viewer) its best program and front."""
+    import json
+
+    from imitgp.evolve.run import load_front
+    from imitgp.program.tree import Program
+
+    if serve:
+        raise ImitgpError("inspect: --serve is for programs; for a run use --rerun or --save FILE")
+    if spawn or save is not None:
+        from imitgp.view.rerun_run import inspect_run
+
+        inspect_run(run_dir, save=save, spawn=spawn)
+        if save is not None:
+            info(f"wrote {save}")
+        return
+    front = load_front(run_dir)
+    best_path = run_dir / "best.json"
+    best = Program.load(best_path) if best_path.is_file() else None
+    if as_json:
+        print(json.dumps({"run": str(run_dir), "front": [p.objectives for p in front],
+                          "best": best.to_json() if best else None}, indent=2))
+        return
+    print(f"run {run_dir}: front of {len(front)} programs")
+    for p in front:
+        o = p.objectives
+        print(f"  F {o['F']:9.2f}  Y {o['Y']:9.2f}  size {o['size']:3d}  {p.hash}")
+    if best is not None:
+        print(f"best.json (F {best.objectives['F']:.2f}, Y {best.objectives['Y']:.2f}):")
+        print(best.pretty())
+
+
 def inspect(
-    program: Annotated[Path, typer.Argument(help="The program (a program JSON, e.g. runs/x/best.json).",
-                                            show_default=False)],
+    program: Annotated[Path, typer.Argument(
+        help="A program JSON (e.g. runs/x/best.json), or a run directory (runs/x) for its Pareto "
+             "fronts per generation, objectives over generations and best programs.",
+        show_default=False)],
     dataset: Annotated[Path | None, typer.Option(
         help="The dataset to run it on. Default: the one the program records (provenance.dataset).",
         show_default=False)] = None,
@@ -107,6 +141,9 @@ def inspect(
 
     if sum((spawn, save is not None, serve)) > 1:
         raise ImitgpError("inspect: give one of --rerun, --save FILE, --serve")
+    if program.is_dir():
+        _inspect_run(program, spawn=spawn, save=save, serve=serve, as_json=as_json)
+        return
     if all_clips and clip is not None:
         raise ImitgpError("inspect: give --clip NAME or --all, not both")
     loaded = Program.load(program)

@@ -15,7 +15,7 @@ from typing import Annotated
 import typer
 
 from imitgp import __version__
-from imitgp.cli import datasets, drive, evolve, inspect, programs, record, sim
+from imitgp.cli import datasets, drive, evolve, inspect, programs, record, report, sim
 from imitgp.errors import ImitgpError, RunInterrupted
 
 app = typer.Typer(
@@ -34,6 +34,7 @@ app = typer.Typer(
 app.command(name="evolve")(evolve.evolve)
 app.command(name="eval")(evolve.evaluate)
 app.command(name="inspect")(inspect.inspect)
+app.command(name="report")(report.report)
 app.command(name="record")(record.record)
 app.command(name="drive")(drive.drive)
 app.command(name="show")(programs.show)

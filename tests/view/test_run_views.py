@@ -136,7 +136,9 @@ def test_rrd_has_best_text_per_generation_and_the_final_tree(run_dir, rrd):
     static = [chunk.to_record_batch().column("TextDocument:text").to_pylist()
               for chunk in RrdReader(rrd).stream().filter(content="/run/selected", is_static=True)]
     assert any(best.pretty() in text for batch in static for row in batch for text in row)
-    assert best.hash in texts[-1][0]  # the selected program has the lowest Y (select = "Y")
+    lowest_y = load_run(run_dir).best_by_generation()[-1]
+    assert lowest_y is not None and lowest_y.hash in texts[-1][0]
+    assert f"{lowest_y.Y:.4g}" in texts[-1][0]
 
 
 # -- the report ------------------------------------------------------------------------------
@@ -191,8 +193,6 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_cli_report_writes_the_report(run_dir, tmp_path):
-    if " report " not in _cli("--help").stdout.replace("│", " "):
-        pytest.skip("imitgp report is not wired into imitgp.cli.main yet")
     out = tmp_path / "cli-report"
     done = _cli("report", str(run_dir), "-o", str(out), "--clips", "1")
     assert done.returncode == 0, done.stderr
@@ -209,3 +209,13 @@ def test_report_of_a_run_without_best_json_has_fronts_and_a_note(run_dir, tmp_pa
     written = write_report(copy)
     assert set(written.pictures) == {"fronts", "fronts_by_island", "objectives"}
     assert "No `best.json` yet" in written.markdown.read_text()
+
+
+def test_cli_inspect_run_dir(run_dir, tmp_path):
+    text = _cli("inspect", str(run_dir))
+    assert text.returncode == 0, text.stderr
+    assert "front of" in text.stdout and "best.json" in text.stdout
+    out = tmp_path / "run.rrd"
+    saved = _cli("inspect", str(run_dir), "--save", str(out))
+    assert saved.returncode == 0, saved.stderr
+    assert out.stat().st_size > 0
