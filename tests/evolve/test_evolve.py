@@ -163,3 +163,12 @@ def test_other_structures_evolve(tmp_path, balance_dataset, structure):
     assert best.structure == structure
     if structure == "restricted":
         assert set(best.trees) == {"detection", "command"} and set(best.params) == {"goal_speed", "goal_gain"}
+
+
+def test_ray_executor_gives_the_same_front(tmp_path, balance_dataset):
+    pytest.importorskip("ray", reason="Ray is the optional cluster engine: pip install 'imitgp[ray]'")
+    serial = evolve(write_recipe(tmp_path, balance_dataset, generations=2, name="s.toml"), out=tmp_path / "s")
+    on_ray = evolve(write_recipe(tmp_path, balance_dataset, generations=2, executor="ray", workers=2,
+                                 name="r.toml"), out=tmp_path / "r")
+    front = lambda run: [p["provenance"]["hash"] for p in json.loads((run / "front.json").read_text())["programs"]]
+    assert front(serial) == front(on_ray)
