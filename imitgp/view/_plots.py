@@ -92,8 +92,10 @@ def _plain_log_ticks(ax: Any, *axes: str) -> None:
 
         def minor(value: float, _: Any, axis: Any = axis) -> str:
             lo, hi = sorted(axis.get_view_interval())
-            narrow = lo > 0 and math.log10(hi / lo) < 2.5  # label 2 and 5 when few decades show
-            return f"{value:g}" if narrow and f"{value:.1e}"[0] in "25" else ""
+            span = math.log10(hi / lo) if lo > 0 else math.inf
+            if span < 1.0:  # less than a decade: label every minor tick (60, 70, 80)
+                return f"{value:g}"
+            return f"{value:g}" if span < 2.5 and f"{value:.1e}"[0] in "25" else ""  # 2 and 5
 
         axis.set_minor_formatter(FuncFormatter(minor))
 
