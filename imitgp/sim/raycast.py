@@ -180,6 +180,9 @@ class Renderer:
         floor = textures.floor_texture(world.floor, shape, texel, rng)
         self._floor = cv2.GaussianBlur(floor, (0, 0), _FLOOR_BLUR)
         self._floor_border = int(np.median(floor))
+        self._k_floor = 1.0 / (self._hc * cam.fy)
+        self._a_floor = np.array([[1 / texel, 0, -self._floor_origin[0] / texel],
+                                  [0, 1 / texel, -self._floor_origin[1] / texel], [0, 0, 1]])
         rows = np.arange(self._r0, cam.height, dtype=np.float64)
         depth = self._hc * cam.fy / np.maximum(rows - cam.cy, 1e-6)
         fog = 1.0 - 0.35 * depth / (depth + _FOG_M)
@@ -188,20 +191,22 @@ class Renderer:
     # -- per frame ----------------------------------------------------------------
 
     def _floor_matrix(self, x: float, y: float, yaw: float) -> np.ndarray:
-        """Homography from the transposed floor band (x' = row - r0, y' = column) to texels."""
-        cam, hc = self.camera, self._hc
+        """Homography from the transposed floor band (x' = row - r0, y' = column) to texels.
+
+        ``a @ m @ p`` with ``a`` (metres to texels) and ``p`` (band to image coordinates)
+        fixed, written out so a frame costs a few float operations, not three matrices.
+        """
+        cam, k = self.camera, self._k_floor
         c, s = math.cos(yaw), math.sin(yaw)
-        k = 1.0 / (hc * cam.fy)
-        m = np.array([
-            [s / cam.fx, x * k, c - s * cam.cx / cam.fx - x * cam.cy * k],
-            [-c / cam.fx, y * k, s + c * cam.cx / cam.fx - y * cam.cy * k],
-            [0.0, k, -cam.cy * k],
-        ])
-        texel = self.world.floor_texel_m
-        a = np.array([[1 / texel, 0, -self._floor_origin[0] / texel],
-                      [0, 1 / texel, -self._floor_origin[1] / texel], [0, 0, 1]])
-        p = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, float(self._r0)], [0.0, 0.0, 1.0]])
-        return a @ m @ p
+        fx, cx, cy, r0 = cam.fx, cam.cx, cam.cy, float(self._r0)
+        # m = [[s/fx, x k, c - s cx/fx - x cy k], [-c/fx, y k, s + c cx/fx - y cy k], [0, k, -cy k]]
+        m00, m01, m02 = s / fx, x * k, c - s * cx / fx - x * cy * k
+        m10, m11, m12 = -c / fx, y * k, s + c * cx / fx - y * cy * k
+        m21, m22 = k, -cy * k
+        # p = [[0, 1, 0], [1, 0, r0], [0, 0, 1]] swaps x', y' and shifts by r0:
+        # m @ p = [[m01, m00, m01 r0 + m02], [m11, m10, m11 r0 + m12], [m21, 0, m21 r0 + m22]]
+        mp = np.array([[m01, m00, m01 * r0 + m02], [m11, m10, m11 * r0 + m12], [m21, 0.0, m21 * r0 + m22]])
+        return self._a_floor @ mp
 
     def _draw_floor(self, x: float, y: float, yaw: float) -> None:
         cam = self.camera
