@@ -14,6 +14,8 @@ The run directory (DESIGN.md "Run directory"):
     the state after the last complete generation, written atomically (no pickle);
 ``front.json``
     the non-dominated programs of all islands with their objectives;
+``best-by-generation.jsonl``
+    the lowest-Y program after each generation (JSON lines), for the run views;
 ``best.json``
     the selected controller (by default the front's lowest Y), a program file
     that ``inspect``, ``eval`` and ``drive`` read.
@@ -227,6 +229,35 @@ class _History:
         os.replace(partial, self.path)
 
 
+class _BestLog:
+    """``best-by-generation.jsonl``: the lowest-Y program of the populations after each
+    generation (NSGA-II keeps that extreme point, so it is the lowest Y so far), for
+    viewers that show the best program of every generation."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.lines: list[str] = []
+
+    def load(self, up_to_generation: int) -> None:
+        if self.path.is_file():
+            self.lines = [line for line in self.path.read_text().splitlines()
+                          if line and json.loads(line)["generation"] <= up_to_generation]
+
+    def add(self, state: engine.EvolutionState) -> None:
+        best = None
+        for island in state.islands:
+            for program, values in zip(island.programs, island.objectives):
+                if np.isfinite(values).all() and (best is None or (values[1], values[0]) < (best[1][1], best[1][0])):
+                    best = (program, values)
+        if best is not None:
+            self.lines.append(json.dumps({"generation": state.generation, "hash": best[0].hash,
+                                          "F": float(best[1][0]), "Y": float(best[1][1]),
+                                          "program": best[0].to_json()}))
+        partial = self.path.with_name(self.path.name + ".part")
+        partial.write_text("\n".join(self.lines) + ("\n" if self.lines else ""))
+        os.replace(partial, self.path)
+
+
 def _checkpoint(state: engine.EvolutionState, validation: dict, path: Path) -> None:
     _write_json(path, {
         "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
@@ -323,6 +354,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         (run_dir / "recipe.toml").write_text(to_toml(_resolved_data(recipe)))
         state, validation_scores = None, {}
     history = _History(run_dir / "history.parquet")
+    best_log = _BestLog(run_dir / "best-by-generation.jsonl")
     run_info = {
         "imitgp": __version__, "recipe": str(recipe.path), "name": recipe.name, "seed": plan.config.seed,
         "dataset": plan.clips.path, "dataset_blake2": _fingerprint(plan.clips.path),
@@ -333,11 +365,13 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         run_info = {**json.loads((run_dir / "run.json").read_text()), "status": "running",
                     "resumed": time.time()}
         history.load(state.generation)
+        best_log.load(state.generation)
     _write_json(run_dir / "run.json", run_info)
     executor = make_executor(recipe.executor.kind, plan.clips, workers=recipe.executor.workers,
                              cache_bytes=recipe.executor.cache_mb << 20)
     try:
-        state, validation_scores = _loop(plan, executor, state, validation_scores, history, run_dir, progress)
+        state, validation_scores = _loop(plan, executor, state, validation_scores, history, best_log, run_dir,
+                                         progress)
     except KeyboardInterrupt:
         run_info["status"] = "interrupted"
         _write_json(run_dir / "run.json", run_info)
@@ -359,8 +393,8 @@ def _last_generation(run_dir: Path) -> int | str:
         return "none"
 
 
-def _loop(plan: Plan, executor, state, validation_scores: dict, history: _History, run_dir: Path,
-          progress) -> tuple[engine.EvolutionState, dict]:
+def _loop(plan: Plan, executor, state, validation_scores: dict, history: _History, best_log: _BestLog,
+          run_dir: Path, progress) -> tuple[engine.EvolutionState, dict]:
     config, recipe = plan.config, plan.recipe
     total = recipe.total_generations
     started, evaluated = time.perf_counter(), 0
@@ -377,7 +411,7 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
                 if program.hash in results:
                     history.add(0, i, 0, "train", program, results.pop(program.hash), int(rank))
         _validate(plan, executor, state, validation_scores, history, 0)
-        _save(state, validation_scores, history, run_dir, plan)
+        _save(state, validation_scores, history, best_log, run_dir, plan)
         _report(progress, state, plan, evaluated, started, False)
     while state.generation < total:
         offspring = engine.breed(state, config, plan.grammars)
@@ -393,7 +427,7 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
         engine.survive(state, offspring, config)
         migrated = engine.migrate(state, config)
         _validate(plan, executor, state, validation_scores, history, phase)
-        _save(state, validation_scores, history, run_dir, plan)
+        _save(state, validation_scores, history, best_log, run_dir, plan)
         _report(progress, state, plan, evaluated, started, migrated)
         patience = recipe.objectives.early_stopping
         if patience and state.stale >= patience:
@@ -420,8 +454,9 @@ def _validate(plan: Plan, executor, state, scores: dict, history: _History, phas
         state.stale += 1
 
 
-def _save(state, validation_scores, history: _History, run_dir: Path, plan: Plan) -> None:
-    history.write()  # first: on resume, history rows past the checkpoint are dropped
+def _save(state, validation_scores, history: _History, best_log: _BestLog, run_dir: Path, plan: Plan) -> None:
+    history.write()  # first: on resume, rows past the checkpoint are dropped from both
+    best_log.add(state)
     _checkpoint(state, validation_scores, run_dir / "checkpoint.json")
     _write_front(plan, state, validation_scores, run_dir)
 

@@ -334,7 +334,7 @@ def _read_history(path: Path) -> dict[str, np.ndarray]:
 
 
 def _known_programs(run_dir: Path, best: Program | None) -> dict[str, Program]:
-    """Programs of the last generation by hash: checkpoint, front, best (best wins)."""
+    """Programs by hash: each generation's lowest-Y one, the last checkpoint, front, best."""
     found: dict[str, Program] = {}
     checkpoint, front = run_dir / "checkpoint.json", run_dir / "front.json"
     blobs = []
@@ -342,6 +342,13 @@ def _known_programs(run_dir: Path, best: Program | None) -> dict[str, Program]:
         blobs += [p for island in _read_json(checkpoint).get("islands", []) for p in island.get("programs", [])]
     if front.is_file():
         blobs += list(_read_json(front).get("programs", []))
+    per_generation = run_dir / "best-by-generation.jsonl"
+    if per_generation.is_file():  # the lowest-Y program of every generation
+        for line in per_generation.read_text().splitlines():
+            try:
+                blobs.append(json.loads(line)["program"])
+            except (ValueError, KeyError, TypeError):
+                continue
     for blob in blobs:
         try:
             program = Program.from_json(blob)

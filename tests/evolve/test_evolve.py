@@ -49,7 +49,11 @@ def test_run_directory_holds_what_the_design_says(tmp_path, balance_dataset):
     recipe = write_recipe(tmp_path, balance_dataset, generations=3, size=True)
     run = evolve(recipe, out=tmp_path / "run")
     assert {p.name for p in run.iterdir()} == {"recipe.toml", "run.json", "history.parquet", "checkpoint.json",
-                                               "front.json", "best.json"}
+                                               "front.json", "best.json", "best-by-generation.jsonl"}
+    per_generation = [json.loads(line) for line in (run / "best-by-generation.jsonl").read_text().splitlines()]
+    assert [g["generation"] for g in per_generation] == [0, 1, 2, 3]
+    ys = [g["Y"] for g in per_generation]
+    assert ys == sorted(ys, reverse=True)  # elitist: the lowest Y never gets worse
     history = pq.read_table(run / "history.parquet").to_pydict()
     train = [i for i, s in enumerate(history["set"]) if s == "train"]
     assert set(history["generation"]) == {0, 1, 2, 3}
@@ -110,6 +114,7 @@ def test_resume_after_kill_9_ends_with_the_same_front(tmp_path, balance_dataset)
     history = pq.read_table(run / "history.parquet").to_pydict()
     reference = pq.read_table(whole / "history.parquet").to_pydict()
     assert history["hash"] == reference["hash"] and history["generation"] == reference["generation"]
+    assert (run / "best-by-generation.jsonl").read_text() == (whole / "best-by-generation.jsonl").read_text()
 
 
 def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path, balance_dataset):
