@@ -37,7 +37,7 @@ def evolve(
 
     Writes the run directory: recipe.toml, run.json, history.parquet, checkpoint.json
     (every generation), front.json and best.json (the selected controller). Ctrl-C
-    stops after checkpointing; --resume continues to exactly the same end.
+    (or SIGTERM) stops after checkpointing; --resume continues to exactly the same end.
     """
     from rich.console import Console
     from rich.live import Live
@@ -46,6 +46,12 @@ def evolve(
     from imitgp.evolve.run import GenerationReport
     from imitgp.evolve.run import evolve as run_evolve
 
+    import signal
+
+    def _terminate(signum, frame):  # a scheduler's SIGTERM stops like Ctrl-C: checkpoint, then exit
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
     console = Console(stderr=True)
     live = Live(console=console, transient=False, auto_refresh=False) if console.is_terminal else None
 

@@ -375,7 +375,11 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     except KeyboardInterrupt:
         run_info["status"] = "interrupted"
         _write_json(run_dir / "run.json", run_info)
-        raise RunInterrupted(f"interrupted; the checkpoint holds generation {_last_generation(run_dir)}: "
+        last = _last_generation(run_dir)
+        if last == "none":
+            raise RunInterrupted(f"interrupted before the initial population was evaluated; nothing to "
+                                 f"resume in {run_dir} (start again)") from None
+        raise RunInterrupted(f"interrupted; the checkpoint holds generation {last}: "
                              f"continue with: imitgp evolve {recipe_path} --resume {run_dir}") from None
     finally:
         executor.close()
