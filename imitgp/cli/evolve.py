@@ -13,6 +13,10 @@ import typer
 from imitgp.cli._console import info
 
 
+def _number(value: float | None) -> str:
+    return "failed" if value is None else f"{value:.1f}"
+
+
 def _format_seconds(seconds: float) -> str:
     if not math.isfinite(seconds):
         return "?"
@@ -87,7 +91,7 @@ def evolve(
     objectives = best["objectives"]
     validation = objectives.get("validation")
     info(f"done: {run_dir}/best.json  F {objectives['F']:.1f} cm/s, Y {objectives['Y']:.1f} deg/s"
-         + (f" (validation F {validation['F']:.1f}, Y {validation['Y']:.1f})" if validation else "")
+         + (f" (validation F {_number(validation['F'])}, Y {_number(validation['Y'])})" if validation else "")
          + f", {objectives['size']} nodes")
 
 

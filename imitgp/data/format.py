@@ -6,7 +6,9 @@ A dataset is an MCAP file (profile ``ros2``) of the topics in
 ``imitgp/dataset`` (one)
     ``format`` = ``imitgp-dataset``, ``format_version``, ``created_by``,
     ``source`` (what it was recorded or imported from).
-``imitgp/clip`` (one per clip, written as soon as the clip is complete)
+``imitgp/clip`` (one per clip; the simulator writes each as soon as its clip is
+    complete, importers after the last frame — an import is written to ``.part``
+    and renamed only when whole)
     ``name``, ``start_ns``, ``end_ns`` (half-open ``[start, end)`` in log time),
     ``frames`` (image messages in that range).
 ``imitgp/clip-index`` (one, written last)

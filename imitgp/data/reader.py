@@ -32,7 +32,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, MessageIndex, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from imitgp.data import messages as m
@@ -54,6 +54,10 @@ _MAGIC = b"\x89MCAP0\r\n"
 _WHOLE_FILE_CLIP = "all"
 # Look-back windows (s) tried, in order, for the last command before a clip's first frame.
 _LOOKBACK_S = (1.0, 4.0, 16.0, 64.0, math.inf)
+
+
+# What reading a damaged chunk raises (a corrupt compressed block, a cut record).
+_DAMAGE = (McapError, CRCValidationError, struct.error, EOFError, OSError, RuntimeError, zstandard.ZstdError)
 
 
 class DatasetWarning(UserWarning):
@@ -193,7 +197,7 @@ def _recover(stream) -> _Recovered:
             elif isinstance(record, Metadata):
                 found.metadata.append(record)
         found.complete = True
-    except (McapError, struct.error, ValueError, EOFError, RuntimeError, zstandard.ZstdError) as problem:
+    except (McapError, struct.error, ValueError, EOFError, OSError, RuntimeError, zstandard.ZstdError) as problem:
         # A cut-short chunk: EndOfFile or, inside a partial chunk, a struct/zstd error.
         found.problem = type(problem).__name__
     found.stopped_at = stream.tell()
@@ -266,15 +270,20 @@ class Dataset:
         stream = io.BufferedReader(ds._file)
         ds._stream = stream
         try:
-            ds._open_indexed(stream)
-        except (McapError, struct.error, ValueError, EOFError):
-            ds._open_recovered(stream)
-        ds._choose_topics(image_topic, cmd_topic)
-        ds._read_clip_index()
+            try:
+                ds._open_indexed(stream)
+            except (McapError, struct.error, ValueError, EOFError, OSError):
+                ds._open_recovered(stream)
+            ds._choose_topics(image_topic, cmd_topic)
+            ds._read_clip_index()
+        except BaseException:
+            ds.close()  # no file left open behind an error
+            raise
         return ds
 
     def _open_indexed(self, stream) -> None:
-        reader = SeekingReader(stream, decoder_factories=[self._decoders], record_size_limit=1 << 31)
+        reader = SeekingReader(stream, decoder_factories=[self._decoders], record_size_limit=1 << 31,
+                               validate_crcs=True)  # a corrupt chunk is an error, not wrong pixels
         summary = reader.get_summary()
         if summary is None or not summary.chunk_indexes and summary.statistics is None:
             raise McapError("no summary")
@@ -491,7 +500,8 @@ class Dataset:
         seconds : float, optional
             Cut every clip (a file without clip records is one clip ``all``) into
             consecutive pieces of this length, named ``<clip>/000``, ``<clip>/001``…
-            A remainder shorter than ``seconds`` is dropped.
+            A remainder shorter than ``seconds``, and a piece without frames (inside a
+            pause), are dropped.
         ranges : iterable of (start_s, end_s), optional
             Time ranges in seconds from the file's first message, named
             ``range/000``… in the order given.
@@ -516,7 +526,9 @@ class Dataset:
                 t0 = int(times[first])
                 for k in range(int((clip.end_ns - t0) // step)):
                     start, end = t0 + k * step, t0 + (k + 1) * step
-                    pieces.append(self._info(f"{clip.name}/{k:03d}", start, end, times))
+                    piece = self._info(f"{clip.name}/{k:03d}", start, end, times)
+                    if piece.frames:  # a piece inside a pause in the recording holds nothing
+                        pieces.append(piece)
             return pieces
         pieces = []
         for k, (start_s, end_s) in enumerate(ranges):  # type: ignore[arg-type]
@@ -575,9 +587,13 @@ class Dataset:
         if self.cmd_topic is None:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
         stamps, values = [], []
-        for _, t, msg in self._messages([self.cmd_topic], 0, 2**63 - 1):
-            stamps.append(t)
-            values.append(self._value(self.cmd_topic, msg, None))
+        try:
+            for _, t, msg in self._messages([self.cmd_topic], 0, 2**63 - 1):
+                stamps.append(t)
+                values.append(self._value(self.cmd_topic, msg, None))
+        except _DAMAGE as error:
+            raise DatasetError(f"{self.path}: the commands cannot be read, the file is damaged "
+                               f"({type(error).__name__}: {error})") from None
         table = np.asarray(values, np.float64).reshape(-1, 2)
         return np.asarray(stamps, np.int64), table[:, 0], table[:, 1]
 
@@ -609,7 +625,11 @@ class Dataset:
             Unknown clip name, or an image that cannot be decoded.
         """
         info = self._clip_info(which)
-        series = self._read_range(info)
+        try:
+            series = self._read_range(info)
+        except _DAMAGE as error:
+            raise DatasetError(f"{self.path}: clip {info.name!r} cannot be read, the file is damaged "
+                               f"({type(error).__name__}: {error})") from None
         frames, stamps = series.pop(self.image_topic)
         if not len(stamps):
             raise DatasetError(f"{self.path}: clip {info.name!r} holds no frame")

@@ -114,6 +114,7 @@ class _ClipEvaluator:
         self.memo: dict[str, Any] = {}
         self.outputs: dict[str, Any] = {}
         self.filtered: Any = None
+        self.filtered_key = ""  # hash of the node that made ``filtered`` (part of cache keys)
 
     def run(self, root: Node, prefix: str) -> Any:
         paths = {id(n): p for p, n in walk(root, prefix)} if self.keep else {}
@@ -123,10 +124,12 @@ class _ClipEvaluator:
         key = current.hash
         spec = current.primitive
         cached = spec.returns in _CACHED_KINDS and self.cache is not None
+        # A subtree reading the filtered image depends on the detection tree as well.
+        cache_key = (self.clip_key, key, self.filtered_key if current.reads_filtered else "")
         if key in self.memo:
             value = self.memo[key]
-        elif cached and (self.clip_key, key) in self.cache:
-            value = self.memo[key] = self.cache.get((self.clip_key, key))
+        elif cached and cache_key in self.cache:
+            value = self.memo[key] = self.cache.get(cache_key)
         else:
             inputs = [self._eval(child, paths, f"{where}/{i}_{child.op}")
                       for i, child in enumerate(current.children)]
@@ -140,7 +143,7 @@ class _ClipEvaluator:
                 raise _Invalid(f"{where}: non-finite value on frame {bad}")
             self.memo[key] = value
             if cached:
-                self.cache.put((self.clip_key, key), value)
+                self.cache.put(cache_key, value)
         if self.keep:
             self.outputs[paths.get(id(current), where)] = value
         return value
@@ -173,6 +176,7 @@ def _run(program: Program, ctx: FrameContext, evaluator: _ClipEvaluator, count: 
             obstacle = np.asarray(evaluator.run(detection, "detection"), bool)
             source = filtered_image_node(detection)
             if source is not None:  # computed unless the detection's scalar came from the cache
+                evaluator.filtered_key = source.hash
                 evaluator.filtered = evaluator.memo.get(source.hash)
                 if evaluator.filtered is None:
                     evaluator.filtered = evaluator._eval(source, {}, "detection/filtered")

@@ -15,10 +15,11 @@ import os
 import signal
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 from imitgp.data.reader import Clip, Dataset
-from imitgp.errors import DatasetError, RecipeError
+from imitgp.errors import DatasetError, EvaluationError, ImitgpError, RecipeError
 from imitgp.evaluate.fitness import Evaluation, ImitationFitness
 from imitgp.program.tree import Program
 
@@ -131,10 +132,16 @@ class ProcessExecutor:
 
     def evaluate(self, programs: Sequence[Program], which: str = "train") -> list[Evaluation]:
         payload = [p.to_json() for p in programs]
-        futures = [self._pool.submit(_run_chunk, chunk, which) for chunk in _chunks(payload, self.workers)]
-        out: list[Evaluation] = []
-        for future in futures:
-            out.extend(Evaluation.from_json(e) for e in future.result())
+        try:
+            futures = [self._pool.submit(_run_chunk, chunk, which) for chunk in _chunks(payload, self.workers)]
+            out: list[Evaluation] = []
+            for future in futures:
+                out.extend(Evaluation.from_json(e) for e in future.result())
+        except BrokenProcessPool as error:
+            raise EvaluationError(f"a worker process died ({error}); run with [executor] kind = \"serial\" "
+                                  "to see why") from None
+        except ImitgpError:
+            raise  # a worker could not load the clips: the same one-line error
         return out
 
     def close(self) -> None:

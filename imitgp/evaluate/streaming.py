@@ -7,8 +7,9 @@ batched interpreter's results, so both give the same commands on the same clip.
 
 Rotation for flow de-rotation: the value passed in (odometry, or the simulator's
 true rotation); when None, the controller's own previous yaw command times ``dt``
-(what the robot was told to do). A step whose command is not finite, or whose
-evaluation raises, returns the safe command (0, 0) and counts a fault.
+(what the robot was told to do). A step on which any scalar node is not finite
+(as the batched interpreter judges a clip), or whose evaluation raises, returns the
+safe command (0, 0) and counts a fault.
 """
 
 from __future__ import annotations
@@ -22,9 +23,12 @@ from imitgp.data.camera import Camera
 from imitgp.evaluate._nodes import apply_step
 from imitgp.evaluate.batched import goal_command
 from imitgp.program.tree import Node, Program, filtered_image_node, walk
+from imitgp.program.types import Kind
 from imitgp.vision.registry import FrameContext
 
 __all__ = ["Controller"]
+
+_CHECKED = (Kind.REAL, Kind.COMMAND)
 
 
 class Controller:
@@ -129,7 +133,12 @@ class Controller:
         key = current.hash
         if key not in memo:
             inputs = [self._node(child, ctx, memo, paths) for child in current.children]
-            memo[key] = apply_step(current.primitive, dict(current.params), inputs, ctx, self._state, key)
+            spec = current.primitive
+            value = apply_step(spec, dict(current.params), inputs, ctx, self._state, key)
+            if spec.returns in _CHECKED and not np.isfinite(value).all():
+                # as the batched interpreter: a non-finite scalar anywhere is a fault
+                raise ArithmeticError(f"{current.op}: non-finite value")
+            memo[key] = value
         if paths is not None:
             self.outputs[paths[id(current)]] = memo[key]
         return memo[key]

@@ -11,6 +11,7 @@ and the key, with a suggestion for a misspelt key.
 from __future__ import annotations
 
 import difflib
+import json
 import os
 import tomllib
 from dataclasses import dataclass
@@ -255,6 +256,9 @@ def _check_files(recipe: Recipe, where: str) -> None:
     for seed in recipe.structure.seeds:
         if not recipe.resolve(seed).is_file():
             raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist")
+    if recipe.objectives.early_stopping and not (recipe.dataset.validation or recipe.dataset.validation_clips):
+        raise RecipeError(f"{where} [objectives] early_stopping needs validation clips ([dataset] validation "
+                          "or validation_clips)")
     if max(recipe.evolution.crossover, recipe.evolution.mutation, recipe.evolution.parameter_mutation) > 1:
         raise RecipeError(f"{where} [evolution] crossover, mutation and parameter_mutation are "
                           "probabilities (at most 1)")
@@ -269,7 +273,7 @@ def to_toml(data: dict[str, Any]) -> str:
             return repr(value)
         if isinstance(value, list):
             return "[" + ", ".join(scalar(v) for v in value) + "]"
-        return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return json.dumps(str(value))  # a JSON string is a valid TOML basic string (escapes included)
 
     lines = [f"{k} = {scalar(v)}" for k, v in data.items() if not isinstance(v, (dict, list)) or
              (isinstance(v, list) and k != "phases")]

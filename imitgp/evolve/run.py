@@ -47,7 +47,7 @@ from imitgp.evolve import engine
 from imitgp.evolve.recipe import Recipe, load_recipe, to_toml
 from imitgp.program.grammar import GRAMMAR_DIR, Grammar, load_grammar
 from imitgp.program.operators import Limits, annotate_program
-from imitgp.program.tree import Program
+from imitgp.program.tree import STRUCTURES, Program
 
 __all__ = ["GenerationReport", "RunInterrupted", "evolve", "load_front", "prepare"]
 
@@ -99,8 +99,16 @@ def _grammars(recipe: Recipe) -> dict[str, Grammar]:
         names["detection"] = str(recipe.resolve(recipe.structure.detection_grammar))
     grammars = {tree: load_grammar(name if Path(name).suffix else GRAMMAR_DIR / f"{name}.toml")
                 for tree, name in names.items()}
-    for grammar in grammars.values():
+    where = f"recipe {recipe.path.name}: [structure]"
+    for tree, grammar in grammars.items():
         grammar.check_depth(recipe.structure.max_depth)
+        root = STRUCTURES[kind][tree]
+        if grammar.kind_of(grammar.start) is not root:
+            raise RecipeError(f"{where} the {tree} tree gives {root.value}, but grammar {grammar.name} "
+                              f"derives {grammar.kind_of(grammar.start).value}")
+        if "previouslyFilteredImage" in grammar.uses() and not (kind == "restricted" and tree == "command"):
+            raise RecipeError(f"{where} grammar {grammar.name} uses previouslyFilteredImage, which only the "
+                              "command tree of the restricted structure can read")
     return grammars
 
 
@@ -135,18 +143,29 @@ def prepare(recipe: Recipe) -> Plan:
                 raise RecipeError(f"recipe {recipe.path.name}: [dataset] clips: no clip {unknown[0]!r} in "
                                   f"{path.name} (it has {', '.join(names[:8])}{' ...' if len(names) > 8 else ''})")
             names = list(recipe.dataset.clips)
+        by_name = {c.name: c for c in infos}
+        empty = [n for n in names if by_name[n].frames == 0]
+        if empty:
+            raise RecipeError(f"recipe {recipe.path.name}: [dataset] clip {empty[0]!r} of {path.name} holds no "
+                              "frame; leave it out with [dataset] clips")
         size = tuple(recipe.dataset.size) if recipe.dataset.size else None
         first = ds.clip(names[0], size=size)
     train, validation = _split(names, recipe)
     seeds = []
+    where = f"recipe {recipe.path.name}: [structure] seeds:"
     for seed_file in recipe.structure.seeds:
         try:
-            seeds.append(annotate_program(Program.load(recipe.resolve(seed_file)), grammars))
+            seed = Program.load(recipe.resolve(seed_file))
+            if seed.structure != recipe.structure.kind:
+                raise RecipeError(f"{where} {seed_file} is a {seed.structure} program, the recipe evolves "
+                                  f"{recipe.structure.kind}")
+            seeds.append(annotate_program(seed, grammars))
         except ProgramError as error:
-            raise RecipeError(f"recipe {recipe.path.name}: [structure] seeds: {error}") from None
-        if seeds[-1].structure != recipe.structure.kind:
-            raise RecipeError(f"recipe {recipe.path.name}: [structure] seeds: {seed_file} is a "
-                              f"{seeds[-1].structure} program, the recipe evolves {recipe.structure.kind}")
+            raise RecipeError(f"{where} {error}") from None
+        if seed.depth > recipe.structure.max_depth or max(t.size for t in seed.trees.values()) > \
+                recipe.structure.max_size:
+            raise RecipeError(f"{where} {seed_file} (depth {seed.depth}, size {seed.size}) exceeds "
+                              "max_depth or max_size")
     ev = recipe.evolution
     config = engine.EvolutionConfig(
         structure=recipe.structure.kind, islands=ev.islands, population=ev.population, crossover=ev.crossover,
@@ -281,7 +300,7 @@ def _restore(path: Path) -> tuple[engine.EvolutionState, dict]:
         state = engine.EvolutionState(int(data["generation"]), islands, data["archive"],
                                       float(data["best_validation"]), int(data["stale"]))
         return state, data["validation"]
-    except (ValueError, KeyError, TypeError, ImitgpError) as error:
+    except (ValueError, KeyError, TypeError, AttributeError, ImitgpError) as error:
         raise RecipeError(f"{path}: the checkpoint is damaged ({error})") from None
 
 
@@ -338,13 +357,23 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
             raise RecipeError(f"{run_dir}: not a run directory (no recipe.toml)")
         import tomllib
 
-        before = tomllib.loads(stored.read_text())
-        for data in (before, resolved):
-            data.get("executor", {}).pop("workers", None)
+        try:
+            before = tomllib.loads(stored.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+            raise RecipeError(f"{stored}: unreadable ({error})") from None
+        current = json.loads(json.dumps(resolved))
+        for data in (before, current):  # where evaluations run does not change the run
+            data.pop("executor", None)
             data.get("output", {}).pop("dir", None)
-        if before != json.loads(json.dumps(resolved)):
+        if before != current:
             raise RecipeError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
-                              "resume with the same ones")
+                              "resume with the same ones (and the same --seed)")
+        previous = run_dir / "run.json"
+        if previous.is_file():
+            fingerprint = json.loads(previous.read_text()).get("dataset_blake2")
+            if fingerprint and fingerprint != _fingerprint(plan.clips.path):
+                raise RecipeError(f"{run_dir}: the dataset {plan.clips.path} changed since the run started; "
+                                  "its objectives would not compare")
         state, validation_scores = _restore(run_dir / "checkpoint.json")
     else:
         run_dir = Path(out) if out is not None else default_run_dir(recipe)
@@ -367,11 +396,15 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         history.load(state.generation)
         best_log.load(state.generation)
     _write_json(run_dir / "run.json", run_info)
-    executor = make_executor(recipe.executor.kind, plan.clips, workers=recipe.executor.workers,
-                             cache_bytes=recipe.executor.cache_mb << 20)
     try:
-        state, validation_scores = _loop(plan, executor, state, validation_scores, history, best_log, run_dir,
-                                         progress)
+        executor = make_executor(recipe.executor.kind, plan.clips, workers=recipe.executor.workers,
+                                 cache_bytes=recipe.executor.cache_mb << 20)
+        try:
+            state, validation_scores = _loop(plan, executor, state, validation_scores, history, best_log,
+                                             run_dir, progress)
+        finally:
+            executor.close()
+        _finish(plan, state, validation_scores, run_dir)
     except KeyboardInterrupt:
         run_info["status"] = "interrupted"
         _write_json(run_dir / "run.json", run_info)
@@ -379,11 +412,12 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         if last == "none":
             raise RunInterrupted(f"interrupted before the initial population was evaluated; nothing to "
                                  f"resume in {run_dir} (start again)") from None
-        raise RunInterrupted(f"interrupted; the checkpoint holds generation {last}: "
-                             f"continue with: imitgp evolve {recipe_path} --resume {run_dir}") from None
-    finally:
-        executor.close()
-    _finish(plan, state, validation_scores, run_dir)
+        again = f"imitgp evolve {recipe_path} --resume {run_dir}" + (f" --seed {seed}" if seed is not None else "")
+        raise RunInterrupted(f"interrupted; the checkpoint holds generation {last}: continue with: {again}") from None
+    except BaseException:
+        run_info["status"] = "failed"
+        _write_json(run_dir / "run.json", run_info)
+        raise
     run_info.update(status="finished", finished=time.time(), generations=state.generation,
                     evaluations=len(state.archive))
     _write_json(run_dir / "run.json", run_info)
@@ -402,6 +436,7 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
     config, recipe = plan.config, plan.recipe
     total = recipe.total_generations
     started, evaluated = time.perf_counter(), 0
+    first_generation = state.generation if state is not None else 0  # for the time-left estimate
     if state is None:
         islands = engine.initial_population(config, plan.grammars, plan.seeds)
         state = engine.EvolutionState(0, [])
@@ -416,8 +451,9 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
                     history.add(0, i, 0, "train", program, results.pop(program.hash), int(rank))
         _validate(plan, executor, state, validation_scores, history, 0)
         _save(state, validation_scores, history, best_log, run_dir, plan)
-        _report(progress, state, plan, evaluated, started, False)
-    while state.generation < total:
+        _report(progress, state, plan, evaluated, started, False, first_generation)
+    patience = recipe.objectives.early_stopping
+    while state.generation < total and not (patience and state.stale >= patience):
         offspring = engine.breed(state, config, plan.grammars)
         results = _evaluate_new([p for children in offspring for p in children], executor, state, config)
         evaluated += len(results)
@@ -432,10 +468,7 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
         migrated = engine.migrate(state, config)
         _validate(plan, executor, state, validation_scores, history, phase)
         _save(state, validation_scores, history, best_log, run_dir, plan)
-        _report(progress, state, plan, evaluated, started, migrated)
-        patience = recipe.objectives.early_stopping
-        if patience and state.stale >= patience:
-            break
+        _report(progress, state, plan, evaluated, started, migrated, first_generation)
     return state, validation_scores
 
 
@@ -450,8 +483,8 @@ def _validate(plan: Plan, executor, state, scores: dict, history: _History, phas
         history.add(state.generation, -1, phase, "validation", program, result, 0)
     column = {"F": 0, "Y": 1, "sum": None}[plan.recipe.objectives.select]
     values = [scores[p.hash] for p, _ in front]
-    best = min((v[0] + v[1] if column is None else v[column] for v in values), default=math.inf)
-    best = best if math.isfinite(best) else math.inf
+    candidates = [v[0] + v[1] if column is None else v[column] for v in values]
+    best = min((c for c in candidates if math.isfinite(c)), default=math.inf)  # NaN: failed on validation
     if best < state.best_validation - 1e-9:
         state.best_validation, state.stale = best, 0
     else:
@@ -468,8 +501,8 @@ def _save(state, validation_scores, history: _History, best_log: _BestLog, run_d
 def _program_record(plan: Plan, program: Program, values, validation: list | None, generation: int,
                     run_dir: Path) -> Program:
     objectives = {"F": float(values[0]), "Y": float(values[1]), "size": program.size}
-    if validation is not None:
-        objectives["validation"] = {"F": validation[0], "Y": validation[1]}
+    if validation is not None:  # null where the program failed on the validation clips
+        objectives["validation"] = {"F": _finite_or_none(validation[0]), "Y": _finite_or_none(validation[1])}
     provenance = {"run": str(run_dir.resolve()), "recipe": str(plan.recipe.path), "generation": generation,
                   "seed": plan.config.seed, "dataset": plan.clips.path, "train_clips": list(plan.clips.train),
                   "validation_clips": list(plan.clips.validation), "hash": program.hash,
@@ -477,6 +510,10 @@ def _program_record(plan: Plan, program: Program, values, validation: list | Non
                   "clip_seconds": plan.clips.clip_seconds}
     return Program(program.structure, program.trees, program.params,
                    program.grammar or plan.grammars["command"].name, plan.camera, objectives, provenance)
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def _write_front(plan: Plan, state, validation_scores: dict, run_dir: Path) -> list:
@@ -496,12 +533,13 @@ def _finish(plan: Plan, state, validation_scores: dict, run_dir: Path) -> None:
                     run_dir).save(run_dir / "best.json")
 
 
-def _report(progress, state, plan: Plan, evaluated: int, started: float, migrated: bool) -> None:
+def _report(progress, state, plan: Plan, evaluated: int, started: float, migrated: bool,
+            first_generation: int = 0) -> None:
     if progress is None:
         return
     elapsed = time.perf_counter() - started
     total = plan.recipe.total_generations
-    done = max(state.generation, 1)
+    done = max(state.generation - first_generation, 1)  # generations run in this session
     best = []
     for island in state.islands:
         finite = island.objectives[np.isfinite(island.objectives).all(axis=1)]

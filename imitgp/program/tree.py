@@ -110,6 +110,12 @@ class Node:
         return hashlib.blake2b(text.encode(), digest_size=12).hexdigest()
 
     @cached_property
+    def reads_filtered(self) -> bool:
+        """Whether the subtree reads ``previouslyFilteredImage`` (its value then depends on
+        the detection tree too, not on the subtree alone)."""
+        return self.op == "previouslyFilteredImage" or any(c.reads_filtered for c in self.children)
+
+    @cached_property
     def size(self) -> int:
         return 1 + sum(c.size for c in self.children)
 

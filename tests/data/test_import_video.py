@@ -87,3 +87,17 @@ def test_video_that_cannot_be_opened(tmp_path):
         import_video(fake, csv, tmp_path / "o.mcap")
     with pytest.raises(ImportSourceError, match="no such video file"):
         import_video(tmp_path / "absent.mp4", csv, tmp_path / "o.mcap")
+
+
+def test_clip_ranges_count_from_the_first_frame_even_before_the_first_command(tmp_path):
+    video = tmp_path / "v.avi"
+    write_video(video, frames=30)  # 0.0 .. 2.9 s
+    csv = write_commands_csv(tmp_path / "late.csv", [(0.4 + i / 10, 0.3, 0.0) for i in range(26)])
+    out = tmp_path / "v.mcap"
+    import_video(video, csv, out, size=None, plan=ClipPlan(ranges=[(0.0, 1.0), (1.0, 2.0)]))
+    with Dataset.open(out) as ds:
+        # the first range starts at the first commanded frame (0.4 s), ends at 1.0 s
+        assert [(c.start_ns, c.end_ns, c.frames) for c in ds.clips] == [
+            (400_000_000, 1_000_000_000, 6), (1_000_000_000, 2_000_000_000, 10)]
+    with pytest.raises(ImportSourceError, match="holds no commanded frame"):
+        import_video(video, csv, tmp_path / "w.mcap", size=None, plan=ClipPlan(ranges=[(5.0, 6.0)]))

@@ -236,3 +236,41 @@ def test_damaged_beyond_repair_is_an_error(tmp_path):
     head.write_bytes(path.read_bytes()[:40])
     with pytest.raises(DatasetError, match="no complete chunk"):
         Dataset.open(head)
+
+
+def test_a_few_bytes_past_the_magic_is_a_one_line_error(tmp_path):
+    path = tmp_path / "d.mcap"
+    write_clips(path, clips=1, frames=2)
+    for length in (9, 20, 36):
+        short = tmp_path / f"s{length}.mcap"
+        short.write_bytes(path.read_bytes()[:length])
+        with pytest.raises(DatasetError):
+            Dataset.open(short)
+
+
+def test_a_corrupt_chunk_is_a_dataset_error_naming_the_clip(tmp_path):
+    path = tmp_path / "d.mcap"
+    write_clips(path, clips=3, frames=20, chunk_size=16 * 1024)
+    data = bytearray(path.read_bytes())
+    with Dataset.open(path) as ds:
+        info = ds.clips[1]
+        chunk = next(c for c in ds._summary.chunk_indexes
+                     if c.message_start_time >= info.start_ns and c.message_end_time < info.end_ns)
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle:middle + 64] = bytes(64)  # zero a stretch of compressed bytes
+    path.write_bytes(bytes(data))
+    with Dataset.open(path) as ds, pytest.raises(DatasetError, match="clip 'c1' cannot be read, the file is damaged"):
+        ds.clip("c1")
+
+
+def test_open_closes_the_file_when_it_fails(tmp_path):
+    import gc
+    import warnings
+
+    path = tmp_path / "d.mcap"
+    write_clips(path, clips=1, frames=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ResourceWarning)
+        with pytest.raises(DatasetError):
+            Dataset.open(path, image_topic="/nope")
+        gc.collect()

@@ -172,3 +172,25 @@ def test_non_finite_values_make_the_program_invalid_and_nothing_raises():
     assert np.isnan(result.yaw).all()
     controller = Controller(program, clip.camera)
     assert controller.step(clip.frames[0]) == (0.0, 0.0) and controller.faults == 1
+
+
+def test_subtree_cache_keeps_filtered_image_subtrees_apart():
+    from imitgp.evaluate.fitness import ImitationFitness
+
+    clip = synthetic_clip(frames=5)
+    windows = (Window(0.0, 0.4, 0.1, 0.9, "-", 0.7),)
+    command = node("directMove", node("scalarConstant", value=10.0),
+                   node("windowsIntegralCompute", node("previouslyFilteredImage"), alpha0=0.0, windows=windows))
+
+    def program(filter_node):
+        detection = node("scalarThreshold", node("windowsIntegralCompute", filter_node, alpha0=0.0,
+                                                 windows=windows), level=-1e9)  # always an obstacle
+        return Program("restricted", {"detection": detection, "command": command},
+                       params={"goal_speed": 25.0, "goal_gain": 0.5})
+
+    a = program(node("laplacian", node("videoImage")))
+    b = program(node("sobel", node("videoImage"), orientation="V"))
+    fresh = ImitationFitness([clip])(b).Y
+    shared = ImitationFitness([clip])
+    shared(a)
+    assert shared(b).Y == fresh  # the command subtree's value depends on b's detection tree

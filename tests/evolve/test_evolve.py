@@ -157,6 +157,11 @@ def test_early_stopping_ends_the_run_when_validation_stalls(tmp_path, balance_da
     info = json.loads((run / "run.json").read_text())
     assert info["status"] == "finished" and info["generations"] < 60
     assert json.loads((run / "checkpoint.json").read_text())["stale"] >= 2
+    # resuming a run that stopped early breeds nothing more
+    before = (run / "front.json").read_text()
+    evolve(recipe, resume=run)
+    assert json.loads((run / "run.json").read_text())["generations"] == info["generations"]
+    assert (run / "front.json").read_text() == before
 
 
 @pytest.mark.parametrize("structure", ["restricted", "free"])

@@ -62,3 +62,34 @@ def test_defaults_and_resolved_toml_round_trip(tmp_path):
     recipe = load_recipe(_recipe(tmp_path, "[evolution]\nseed = 7\n"))
     assert recipe.name == "r" and recipe.evolution.islands == 4 and recipe.evolution.seed == 7
     assert tomllib.loads(to_toml(recipe.data)) == recipe.data
+
+
+def test_grammar_must_fit_the_structure(tmp_path):
+    from imitgp.evolve.run import prepare
+
+    dataset = RECIPES.parent / "datasets" / "corridor-sim.mcap"
+    path = tmp_path / "r.toml"
+    path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "command"\n'
+                    f'grammar = "{RECIPES / "grammars" / "restricted-command.toml"}"\n')
+    with pytest.raises(RecipeError, match="uses previouslyFilteredImage, which only the command tree"):
+        prepare(load_recipe(path))
+    path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "command"\n'
+                    f'grammar = "{RECIPES / "grammars" / "restricted-detection.toml"}"\n')
+    with pytest.raises(RecipeError, match="the command tree gives COMMAND, but grammar restricted-detection"):
+        prepare(load_recipe(path))
+
+
+def test_seed_of_another_structure_is_refused(tmp_path):
+    from imitgp.evolve.run import prepare
+
+    dataset = RECIPES.parent / "datasets" / "corridor-sim.mcap"
+    path = tmp_path / "r.toml"
+    seed = RECIPES / "programs" / "reference-flow-balance.json"
+    path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "free"\nseeds = ["{seed}"]\n')
+    with pytest.raises(RecipeError, match="is a command program, the recipe evolves free"):
+        prepare(load_recipe(path))
+
+
+def test_early_stopping_needs_validation_clips(tmp_path):
+    with pytest.raises(RecipeError, match="early_stopping needs validation clips"):
+        load_recipe(_recipe(tmp_path, "[objectives]\nearly_stopping = 3\n"))

@@ -122,6 +122,7 @@ def plan_clips(times: np.ndarray, plan: ClipPlan, *, commanded_from: int | None 
     command was given yet when they were seen.
     """
     times = np.asarray(times, np.int64)
+    first_frame = int(times[0]) if len(times) else 0  # ranges count from here
     if commanded_from is not None:
         times = times[times >= commanded_from]
     if not len(times):
@@ -129,11 +130,16 @@ def plan_clips(times: np.ndarray, plan: ClipPlan, *, commanded_from: int | None 
     period = int(np.median(np.diff(times))) if len(times) > 1 else 100_000_000
     clips: list[tuple[int, int]] = []
     if plan.ranges is not None:
-        t0 = int(times[0])
+        t0 = first_frame
         for start_s, end_s in plan.ranges:
             if not end_s > start_s:
                 raise ImportSourceError(f"clip range {start_s}-{end_s} s ends before it starts")
-            clips.append((t0 + int(round(start_s * 1e9)), t0 + int(round(end_s * 1e9))))
+            start, end = t0 + int(round(start_s * 1e9)), t0 + int(round(end_s * 1e9))
+            start = max(start, int(times[0]))  # not before the first command
+            if np.count_nonzero((times >= start) & (times < end)) == 0:
+                raise ImportSourceError(f"clip range {start_s}-{end_s} s holds no commanded frame (the "
+                                        f"recording lasts {(int(times[-1]) - t0) / 1e9:.2f} s)")
+            clips.append((start, end))
     else:
         for i, j in _segments(times, plan.gap_s):
             start, end = int(times[i]), int(times[j - 1]) + period
