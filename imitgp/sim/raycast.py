@@ -5,8 +5,9 @@ the nearest box (if any) hides every box behind it and is drawn over the nearest
 wall, which is drawn over the floor and ceiling. A frame is made in five steps, with
 no per-pixel numpy arithmetic except one ``np.minimum``:
 
-1. all 320 rays against all segments in two small matrix products, nearest hit per
+1. all 320 rays against all segments in one small matrix product, nearest hit per
    column for walls and for boxes (perpendicular depth, position along the segment);
+   box faces turned away from the camera or out of the field of view are left out;
 2. per column, the texture column to show, taken from textures stored transposed at
    3 pre-blurred levels (anti-aliasing, chosen by depth) x 8 brightness levels
    (orientation and distance shading), gathered into a *column buffer*;
@@ -44,6 +45,8 @@ _Z_MIN = 0.12                    # nearest depth drawn exactly, m
 _FOG_M = 14.0                    # distance (m) at which surfaces are darkened by half the range
 _FLOOR_BLUR = 1.2                # pre-blur of the floor texture, texels
 _LIGHT = (0.6, 0.8)              # direction of the light, for face brightness
+_ONE = np.uint64(0x3FF0000000000000)   # bits of 1.0: 0 <= u <= 1 iff bits(u) <= bits(1.0)
+_INF = np.uint64(0x7FF0000000000000)   # bits of inf: the key of no hit
 
 
 class _Band:
@@ -137,8 +140,6 @@ class Renderer:
                                 + [box_kinds.index(t) for t in box_tex], dtype=np.int64)
         self._buffer = np.zeros((w, self._bg0 + h), np.uint8)
         self._buffer[:, self._bg0:self._bg0 + self._r0] = self._ceiling()[None, :]
-        self._cols2 = np.tile(np.arange(w), 2)
-        self._seg = np.empty(2 * w, np.int64)
         self._qscale = _Q * _Z_MIN
         heights = np.array([world.wall_height] * self._nw + [world.box_height] * len(boxes))
         self._texel_scale = self._len * size / heights                # u (0..1) -> texels
@@ -146,6 +147,7 @@ class Renderer:
         self._map = np.zeros((w, h, 2), np.int16)        # remap's (x, y) map: x = buffer column
         self._map[:, :, 1] = np.arange(w, dtype=np.int16)[:, None]
         self._floor_setup()
+        self._frame_setup()
 
     # -- setup ----------------------------------------------------------------------
 
@@ -187,6 +189,63 @@ class Renderer:
         depth = self._hc * cam.fy / np.maximum(rows - cam.cy, 1e-6)
         fog = 1.0 - 0.35 * depth / (depth + _FOG_M)
         self._floor_fog = np.repeat((fog * 255.0 + 0.5).astype(np.uint8)[None, :], cam.width, axis=0)
+        self._floor_band = np.empty((cam.width, cam.height - self._r0), np.uint8)
+
+    def _frame_setup(self) -> None:
+        """Buffers reused by every frame (no per-frame allocation of the big arrays)."""
+        n, nw, w, h = len(self._k), self._nw, len(self._slopes), self.camera.height
+        self._n = n
+        self._d = np.empty((2, w))
+        self._r = np.empty((2 * n, w))
+        self._nk = np.concatenate([-self._normal, self._k[:, None]], axis=1)   # kk = nk @ (x, y, 1)
+        self._m2 = np.empty((2 * n, 2))
+        self._ok = np.empty((n, w), bool)
+        index = np.r_[np.arange(nw), np.arange(n - nw)].astype(np.uint64)   # within its family
+        self._idx = np.repeat(index[:, None], w, axis=1)
+        self._kmin = np.empty((2, w), np.uint64)
+        low_bits = max(1, (max(nw, n - nw, 1) - 1).bit_length())   # hit keys: index in low bits
+        self._low = np.uint64((1 << low_bits) - 1)
+        self._high = ~self._low
+        self._segoff = np.r_[np.zeros(w, np.int64), np.full(w, nw)]
+        self._all_rows = np.arange(n)
+        self._cull_setup()
+        self._rows = np.arange(n)                                    # segments drawn this frame
+        self._colflat = np.tile(np.arange(w), 2)
+        self._bins = (_Q >> _COARSE) + 1
+        self._baseflat = self._base.ravel()
+        self._lut_a = np.empty((w, h), np.int16)
+
+    def _cull_setup(self) -> None:
+        """float64[4, Nb, 9]: per box face, four quantities that must all be negative for it
+        to be hit, linear in (c, s, x c, x s, y c, y s, x, y, 1) of the pose.
+
+        With (f, l) the box centre in camera coordinates (forward, left), R its
+        half-diagonal (plus a margin), T the largest ray slope and K = sqrt(1 + T^2):
+        the face must face the camera (-kk < 0) and the disc of radius R around the
+        centre must reach the field of view: -f - R, (l - T f) / K - R, (-l - T f) / K - R.
+        Leaving out a face that no ray can hit changes no pixel.
+        """
+        nw, n = self._nw, len(self._k)
+        boxes = self.world.boxes
+        cull = np.zeros((4, n - nw, 9))
+        if n == nw:
+            self._cull = cull.reshape(0, 9)
+            return
+        centre = np.repeat(np.array([b.center for b in boxes], dtype=np.float64), 4, axis=0)
+        radius = np.repeat(np.array([math.hypot(*b.size) / 2.0 for b in boxes]), 4) * 1.001 + 1e-3
+        big_x, big_y = centre[:, 0], centre[:, 1]
+        zero, one = np.zeros(n - nw), np.ones(n - nw)
+        f = np.stack([big_x, big_y, -one, zero, zero, -one, zero, zero, zero], axis=1)
+        l = np.stack([big_y, -big_x, zero, one, -one, zero, zero, zero, zero], axis=1)
+        r = np.zeros((n - nw, 9))
+        r[:, 8] = radius
+        t = float(np.abs(self._slopes).max())
+        k = math.sqrt(1.0 + t * t)
+        cull[0, :, 6:] = -self._nk[nw:]                              # -kk = nx x + ny y - k
+        cull[1] = -f - r
+        cull[2] = (l - t * f) / k - r
+        cull[3] = (-l - t * f) / k - r
+        self._cull = cull.reshape(4 * (n - nw), 9)
 
     # -- per frame ----------------------------------------------------------------
 
@@ -210,14 +269,27 @@ class Renderer:
 
     def _draw_floor(self, x: float, y: float, yaw: float) -> None:
         cam = self.camera
-        band = cv2.warpPerspective(self._floor, self._floor_matrix(x, y, yaw),
-                                   (cam.height - self._r0, cam.width),
-                                   flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                   borderMode=cv2.BORDER_CONSTANT, borderValue=self._floor_border)
-        self._buffer[:, self._bg0 + self._r0:] = cv2.multiply(band, self._floor_fog, scale=1.0 / 255.0)
+        band = self._floor_band
+        cv2.warpPerspective(self._floor, self._floor_matrix(x, y, yaw),
+                            (cam.height - self._r0, cam.width), dst=band,
+                            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=self._floor_border)
+        cv2.multiply(band, self._floor_fog, dst=band, scale=1.0 / 255.0)
+        self._buffer[:, self._bg0 + self._r0:] = band
 
     def _columns(self, x: float, y: float, yaw: float):
         """Nearest wall and box hit per column.
+
+        Every ray against every segment at once: ``t`` (depth along the ray, which is
+        the perpendicular depth since rays have unit forward component) and ``u``
+        (position on the segment, 0..1) come from one matrix product whose rows are
+        pre-divided by ``normal . (a - p)``, so ``t = 1 / r`` and ``u = r' t``. The
+        nearest hit of each family is one unsigned minimum over keys made of the bits
+        of ``t`` (positive doubles order as integers; negative depths and NaN sort
+        last) with the segment index in the lowest bits (5 for up to 32 walls or
+        boxes); misses get the key of inf. The result is the same as an argmin over
+        exact depths except between hits within 2^-47 of each other (a ray through a
+        corner), where the lower index wins.
 
         Returns
         -------
@@ -226,48 +298,79 @@ class Renderer:
         table_row : int64[2, W]
             Row of the band's texture table to show.
         z : float64[2, W]
-            Perpendicular depth in m (inf where nothing is hit).
+            Perpendicular depth in m (inf where nothing is hit), to 2^-47 relative.
         """
         c, s = math.cos(yaw), math.sin(yaw)
-        d = np.array([[c, -s], [s, c]]) @ self._rays                   # [2, W] ray directions
-        m = self._m                                                    # [2N, 2]: normals, then w
-        n = len(m) // 2
-        np.add(self._w0, (-y, x), out=m[n:])                           # (ay - y, -(ax - x))
-        r = m @ d                                                      # [2N, W]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / r[:n]
-            t = (self._k - self._normal @ (x, y))[:, None] * inv       # depth along each ray
-            u = r[n:] * inv                                            # position on the segment, 0..1
-            t[(np.abs(u - 0.5) > 0.5) | (t <= 1e-9)] = np.inf
-            nw, w = self._nw, len(self._slopes)
-            seg = self._seg
-            seg[:w] = np.argmin(t[:nw], axis=0) if nw else 0
-            seg[w:] = np.argmin(t[nw:], axis=0) + nw if n > nw else 0
-            cols = self._cols2
-            z = t[seg, cols]
-            if n == nw:
-                z[w:] = np.inf
-            q = np.minimum(self._qscale / z, _Q - 1).astype(np.int64)     # inf depth -> 0
-            texel = (u[seg, cols] * self._texel_scale[seg]).astype(np.int64)
+        d = np.matmul(np.array(((c, -s), (s, c))), self._rays, out=self._d)   # [2, W] rays
+        n, nw, w = self._n, self._nw, len(self._slopes)
+        m = self._m                                                  # [2N, 2]: normals, then w
+        np.add(self._w0, np.array((-y, x)), out=m[n:])               # (ay - y, -(ax - x))
+        kk = self._nk @ np.array((x, y, 1.0))                        # normal . (a - p)
+        # box faces seen from behind (kk <= 0: corners are counter-clockwise) are hidden by
+        # the front faces of their box, and boxes out of the field of view are not hit:
+        # leave them out (see _cull_setup)
+        rows, ms, nb = self._all_rows, m.reshape(2, n, 2), n - nw
+        if nb:
+            v = np.array((c, s, x * c, x * s, y * c, y * s, x, y, 1.0))
+            front = np.flatnonzero((self._cull @ v).reshape(4, nb).max(axis=0) < 0.0)
+            if len(front) < nb:
+                nb = len(front)
+                rows = self._rows[:nw + nb]
+                np.add(front, nw, out=rows[nw:])
+                ms = ms[:, rows]
+                kk = kk[rows]
+        ne = nw + nb
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            m2 = self._m2[:2 * ne]
+            np.divide(ms, kk[None, :, None], out=m2.reshape(2, ne, 2))
+            r = np.matmul(m2, d, out=self._r[:2 * ne])               # [2N, W]
+            t = np.divide(1.0, r[:ne], out=r[:ne])                   # depth along each ray
+            u = np.multiply(r[ne:], t, out=r[ne:])                   # position on the segment
+            key = t.view(np.uint64)                                  # in place: t is not needed
+            key &= self._high
+            key |= self._idx[:ne]
+            bad = np.greater(u.view(np.uint64), _ONE, out=self._ok[:ne])   # not 0 <= u <= 1
+            np.putmask(key, bad, _INF)
+            kmin = self._kmin
+            if nw:
+                np.minimum.reduce(key[:nw], axis=0, out=kmin[0])
+            else:
+                kmin[0] = _INF
+            if nb:
+                np.minimum.reduce(key[nw:], axis=0, out=kmin[1])
+            else:
+                kmin[1] = _INF
+            kf = np.minimum(kmin.reshape(-1), _INF)                  # only hits behind: inf
+            local = (kf & self._low).astype(np.int64)
+            if nb:
+                local += self._segoff
+            z = (kf & self._high).view(np.float64)
+            q = np.minimum(self._qscale / z, _Q - 1).astype(np.int64)   # inf depth -> 0
+            seg = rows.take(local)
+            fi = local * w
+            fi += self._colflat
+            texel = (u.reshape(-1).take(fi) * self._texel_scale.take(seg)).astype(np.int64)
         texel &= textures.SIZE - 1
-        table_row = self._base[seg, q >> _COARSE]
+        table_row = self._baseflat.take(seg * self._bins + (q >> _COARSE))
         table_row += texel
-        if n == nw:
-            table_row[w:] = 0                                          # no boxes at all
+        if not nb:
+            table_row[w:] = 0                                        # no box face seen
         return q.reshape(2, w), table_row.reshape(2, w), z.reshape(2, w)
 
     def render(self, x: float, y: float, yaw: float) -> np.ndarray:
         """The camera image at pose (x m, y m, yaw rad) as uint8[height, width]."""
         q, table_row, z = self._columns(x, y, yaw)
         size = textures.SIZE
-        qb = q[1]
-        qb[z[1] >= z[0]] = 0
         buf = self._buffer
-        if qb.any():                                                   # some box is visible
-            buf[:, :size] = self._boxes.table[table_row[1]]
+        a = self._lut_a
+        np.take(self._walls.lut, q[0], axis=0, out=a, mode="clip")
+        seen = np.flatnonzero(z[1] < z[0])                           # columns where a box shows
+        if len(seen):
+            buf[seen, :size] = self._boxes.table[table_row[1, seen]]
+            a[seen] = np.minimum(a[seen], self._boxes.lut[q[1, seen]])
         buf[:, size:2 * size] = self._walls.table[table_row[0]]
         self._draw_floor(x, y, yaw)
-        np.minimum(self._boxes.lut[qb], self._walls.lut[q[0]], out=self._map[:, :, 0])
+        self._map[:, :, 0] = a
         return cv2.transpose(cv2.remap(buf, self._map, None, cv2.INTER_NEAREST))
 
     def depth(self, x: float, y: float, yaw: float) -> np.ndarray:
