@@ -44,8 +44,7 @@ def drive(
     camera_info = controller_program.camera
     capture, rate, count = open_video(video, fps)
     if camera_info:
-        camera = Camera(int(camera_info["width"]), int(camera_info["height"]), float(camera_info["fx"]),
-                        float(camera_info["fy"]), float(camera_info["cx"]), float(camera_info["cy"]))
+        camera = Camera.from_dict(camera_info)
     else:
         import cv2
 

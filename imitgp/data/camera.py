@@ -93,6 +93,12 @@ class Camera:
             (self.cy + 0.5) * sy - 0.5,
         )
 
+    @classmethod
+    def from_dict(cls, data) -> Camera:
+        """The inverse of :meth:`to_dict` (derived fields ignored); KeyError/ValueError if malformed."""
+        return cls(int(data["width"]), int(data["height"]), float(data["fx"]), float(data["fy"]),
+                   float(data["cx"]), float(data["cy"]))
+
     def to_dict(self) -> dict[str, float | int]:
         """Plain-JSON form (for program provenance and ``datasets info --json``)."""
         return {

@@ -757,9 +757,7 @@ def _camera_from_json(text: str | None) -> Camera | bool:
     if not text:
         return False
     try:
-        d = json.loads(text)
-        return Camera(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
-                      float(d["cx"]), float(d["cy"]))
+        return Camera.from_dict(json.loads(text))
     except (ValueError, KeyError, TypeError):
         return False
 
