@@ -34,6 +34,13 @@ def _format_info(d: dict) -> str:
                      f"({cmd['yaw_degps'][0]:.1f}..{cmd['yaw_degps'][1]:.1f} deg/s)")
     else:
         lines.append("  commands    none")
+    mapping = d.get("mapping")
+    if mapping:
+        shown = ", ".join(f"{k} {v}" for k, v in mapping.items() if k not in ("yaw_radps", "forward_mps"))
+        lines.append(f"  mapping     {shown}")
+        for key in ("yaw_radps", "forward_mps"):
+            if key in mapping:
+                lines.append(f"              {key} = {mapping[key]}")
     lines.append("  topics")
     width = max(len(t["topic"]) for t in d["topics"])
     for t in d["topics"]:

@@ -24,13 +24,17 @@ def drive(
              "records no camera).")] = 100.0,
     fps: Annotated[float | None, typer.Option(
         help="Frame rate, when the video states none or a wrong one.", show_default=False)] = None,
+    rotation: Annotated[str, typer.Option(
+        help="Rotation to de-rotate optical flow by: visual (estimated from consecutive frames, as "
+             "fitness does without odometry) or none.")] = "visual",
 ) -> None:
     """Run a controller frame by frame on a video, as a robot would, and give its commands.
 
     Frames are turned to gray and resized to the camera the program was evolved for.
-    The rotation used to de-rotate optical flow is the controller's own previous yaw
-    command (no odometry in a video). Steps that give a non-finite command return the
-    safe command (0, 0) and are counted.
+    The rotation used to de-rotate optical flow is estimated from the frames (a video
+    has no odometry). Commands are clipped to the program's limits (the robot's, set by
+    the recipe that evolved it). Steps that give a non-finite command return the safe
+    command (0, 0), bounded, and are counted.
     """
     import numpy as np
 
@@ -50,7 +54,11 @@ def drive(
 
         native = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         camera = Camera.from_hfov(*native, hfov).resized(320, 160)
-    controller = Controller(controller_program, camera)
+    if rotation not in ("visual", "none"):
+        from imitgp.errors import ImitgpError
+
+        raise ImitgpError(f"--rotation {rotation!r} must be visual or none (a video has no odometry)")
+    controller = Controller(controller_program, camera, rotation=rotation)
     rows = []
     with progress_bar(f"driving {video.name}", total=count or None) as update:
         for index, (t_ns, frame) in enumerate(video_frames(capture, video, rate, (camera.width, camera.height))):

@@ -10,41 +10,8 @@ from typing import Annotated
 import typer
 
 from imitgp.cli._console import info
+from imitgp.cli._options import ClipSeconds, Rotation, RotationSource
 from imitgp.errors import DatasetError, ImitgpError
-
-
-def _dataset_path(program_path: Path, provenance: dict, dataset: Path | None) -> Path:
-    """``--dataset``, else the program's ``provenance.dataset`` (as given, or beside the program)."""
-    if dataset is not None:
-        return dataset
-    recorded = provenance.get("dataset")
-    if not recorded:
-        raise DatasetError(f"{program_path}: the program names no dataset (provenance.dataset); "
-                           "give one with --dataset FILE")
-    path = Path(str(recorded)).expanduser()
-    if not path.is_absolute() and not path.exists() and (program_path.parent / path).exists():
-        return program_path.parent / path
-    if not path.exists():
-        raise DatasetError(f"{program_path}: its dataset {recorded} (provenance.dataset) is not there; "
-                           "give one with --dataset FILE")
-    return path
-
-
-def _clip_infos(ds, clip: str | None, clip_seconds: float, provenance: dict) -> dict:
-    """The clips by name: as stored, or cut into pieces (also when ``clip`` names a piece of the
-    length the program was evolved on, ``provenance.clip_seconds``)."""
-    infos = {c.name: c for c in (ds.cut(seconds=clip_seconds) if clip_seconds > 0 else ds.clips)}
-    evolved_on = provenance.get("clip_seconds") or 0
-    if clip is not None and clip not in infos and clip_seconds <= 0 and evolved_on > 0:
-        pieces = {c.name: c for c in ds.cut(seconds=float(evolved_on))}
-        if clip in pieces:
-            return pieces
-    if not infos:
-        raise DatasetError(f"{ds.path}: holds no clip")
-    if clip is not None and clip not in infos:
-        shown = ", ".join(list(infos)[:10]) + (" ..." if len(infos) > 10 else "")
-        raise DatasetError(f"{ds.path}: no clip named {clip!r}; clips are {shown}")
-    return infos
 
 
 def _plain(value: float) -> float | None:
@@ -99,8 +66,8 @@ def inspect(
         help="The clip to inspect (default: the first).", show_default=False)] = None,
     all_clips: Annotated[bool, typer.Option(
         "--all", help="Every clip (one after the other in the viewer).")] = False,
-    clip_seconds: Annotated[float, typer.Option(
-        help="Cut the clips into pieces of this length first (0: as stored), as eval does.")] = 0.0,
+    clip_seconds: ClipSeconds = None,
+    rotation: Rotation = RotationSource.auto,
     resize: Annotated[bool, typer.Option(
         "--resize/--native-size",
         help="Resize frames to the camera the program was evolved for (when it records one).")] = True,
@@ -134,54 +101,56 @@ def inspect(
 
       imitgp inspect best.json --dataset demo.mcap --all --save best.rrd
     """
-    from imitgp.data.reader import Dataset
     from imitgp.evaluate import clip_context, run_batched
+    from imitgp.evaluate.context import rotation_source
     from imitgp.evaluate.objectives import imitation_score, mean_scores
+    from imitgp.evaluate.scoring import program_data
     from imitgp.program.tree import Program
 
     if sum((spawn, save is not None, serve)) > 1:
         raise ImitgpError("inspect: give one of --rerun, --save FILE, --serve")
+    rotation = RotationSource(rotation).value
     if program.is_dir():
         _inspect_run(program, spawn=spawn, save=save, serve=serve, as_json=as_json)
         return
     if all_clips and clip is not None:
         raise ImitgpError("inspect: give --clip NAME or --all, not both")
     loaded = Program.load(program)
-    source = _dataset_path(program, dict(loaded.provenance), dataset)
     viewing = spawn or serve or save is not None
-    size = None
-    if resize and loaded.camera and "width" in loaded.camera and "height" in loaded.camera:
-        size = (int(loaded.camera["width"]), int(loaded.camera["height"]))
+    data = program_data(program, loaded, dataset=dataset, clips=[clip] if clip else [],
+                        clip_seconds=clip_seconds, resize=resize, rotation=rotation)
+    chosen = data.clips if all_clips else data.clips[:1]
+    if not chosen:
+        raise DatasetError(f"{data.path}: holds no clip")
+    source = data.path
+    used = sorted({rotation_source(c, rotation) for c in chosen})
 
     recording = url = None
-    with Dataset.open(source) as ds:
-        infos = _clip_infos(ds, clip, clip_seconds, dict(loaded.provenance))
-        names = list(infos) if all_clips else [clip or next(iter(infos))]
-        if viewing:
-            from imitgp.view.rerun_program import log_program, log_summary, open_recording
+    if viewing:
+        from imitgp.view.rerun_program import log_program, log_summary, open_recording
 
-            recording, url = open_recording(loaded, save=save, spawn=spawn, serve=serve, web_port=web_port,
-                                            grpc_port=grpc_port)
-            if url:
-                info(f"serving the viewer at {url} (Ctrl-C to stop)")
-        scores, errors = [], {}
-        first_frame, start_ns = 0, None
-        for name in names:
-            data = ds.clip(infos[name], size=size)
-            result = run_batched(loaded, clip_context(data), keep=viewing)
-            if not result.valid:
-                errors[name] = result.error or "invalid"
-            if viewing:
-                start_ns = data.stamps_ns[0] if start_ns is None else start_ns
-                score = log_program(loaded, data, result, recording=recording,
-                                    jpeg_quality=jpeg_quality or None, first_frame=first_frame,
-                                    time_offset_s=(data.stamps_ns[0] - start_ns) / 1e9)
-                first_frame += len(data)
-                info(f"{name}: {len(data)} frames logged")
-            else:
-                score = imitation_score(name, data.forward_cmps, data.yaw_degps, result.forward, result.yaw)
-            scores.append(score)
-        mean = mean_scores(scores)
+        recording, url = open_recording(loaded, save=save, spawn=spawn, serve=serve, web_port=web_port,
+                                        grpc_port=grpc_port)
+        if url:
+            info(f"serving the viewer at {url} (Ctrl-C to stop)")
+    scores, errors = [], {}
+    first_frame, start_ns = 0, None
+    for data_clip in chosen:
+        name = data_clip.name
+        result = run_batched(loaded, clip_context(data_clip, rotation), keep=viewing)
+        if not result.valid:
+            errors[name] = result.error or "invalid"
+        if viewing:
+            start_ns = data_clip.stamps_ns[0] if start_ns is None else start_ns
+            score = log_program(loaded, data_clip, result, recording=recording,
+                                jpeg_quality=jpeg_quality or None, first_frame=first_frame,
+                                time_offset_s=(data_clip.stamps_ns[0] - start_ns) / 1e9)
+            first_frame += len(data_clip)
+            info(f"{name}: {len(data_clip)} frames logged")
+        else:
+            score = imitation_score(name, data_clip.forward_cmps, data_clip.yaw_degps, result.forward, result.yaw)
+        scores.append(score)
+    mean = mean_scores(scores)
 
     if viewing:
         log_summary(loaded, scores, errors=errors, title=f"{program.name} on {source.name}", recording=recording)
@@ -202,7 +171,7 @@ def inspect(
 
     if as_json:
         print(json.dumps({
-            "program": str(program), "hash": loaded.hash, "dataset": str(source),
+            "program": str(program), "hash": loaded.hash, "dataset": str(source), "rotation": "/".join(used),
             "clips": [{key: (_plain(v) if isinstance(v, float) else v) for key, v in s.to_json().items()}
                       | {"error": errors.get(s.clip)} for s in scores],
             "mean": {key: _plain(v) for key, v in mean.items()},
@@ -210,7 +179,7 @@ def inspect(
         return
     print(loaded.pretty())
     print(f"size {loaded.size} nodes, depth {loaded.depth}, hash {loaded.hash}")
-    print(f"\ndataset {source}")
+    print(f"\ndataset {source}; rotation for flow de-rotation: {'/'.join(used)}")
     print("F, Y: formula (3); RMSE: per frame; forward in cm/s, yaw in deg/s")
     header = f"{'clip':<16} {'frames':>7} {'F':>10} {'Y':>10} {'RMSE fwd':>10} {'RMSE yaw':>10}"
     print(header + "\n" + "-" * len(header))

@@ -178,7 +178,8 @@ def record(
             summary = import_tub(
                 from_tub, output, max_yaw_deg=max_yaw_deg, max_forward_mps=max_forward,
                 invert_angle=invert_angle, size=frame_size, hfov_deg=hfov if hfov is not None else 120.0,
-                plan=ClipPlan(seconds=clip_seconds, ranges=ranges, gap_s=gap if gap is not None else 0.5),
+                plan=ClipPlan(seconds=clip_seconds, ranges=ranges, gap_s=gap if gap is not None else 0.5,
+                              prefix="seg-", segments=True),
                 image_format=image_format.value, progress=update)
     cam = summary.camera
     info(f"wrote {summary.output}: {summary.frames} frames {cam.width}x{cam.height}, "

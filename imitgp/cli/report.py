@@ -16,7 +16,7 @@ def report(
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="Where to write the report. Default: RUN_DIR/report.", show_default=False)] = None,
     clips: Annotated[int, typer.Option(
-        min=0, help="Plot best.json's commands on this many clips (validation clips first); "
+        min=0, help="Plot best.json's commands on this many clips (test, then validation clips first); "
                     "0 leaves them out (when the dataset is not at hand).")] = 3,
     rrd: Annotated[bool, typer.Option(
         "--rrd", rich_help_panel="Viewer",

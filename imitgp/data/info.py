@@ -54,4 +54,5 @@ def describe(ds: Dataset) -> dict:
             for c in ds.clips
         ],
         "commands": _command_ranges(ds),
+        "mapping": ds.mapping,
     }

@@ -389,12 +389,14 @@ class Dataset:
     def _read_clip_index(self) -> None:
         self.format_version: int | None = None
         self.source = ""
+        self.mapping: dict | None = None
         clips: list[ClipInfo] = []
         for record in self._metadata:
             if record.name == DATASET_RECORD and record.metadata.get("format") == FORMAT_NAME:
                 self.format_version = int(record.metadata.get("format_version", "0"))
                 self.source = record.metadata.get("source", "")
                 self._camera = _camera_from_json(record.metadata.get("camera"))
+                self.mapping = _mapping_from_json(record.metadata.get("mapping"), self._warn, self.path)
             elif record.name in (CLIP_RECORD, CLIP_INDEX_RECORD):
                 try:
                     if record.name == CLIP_RECORD:
@@ -750,6 +752,20 @@ class Dataset:
 
     def __repr__(self) -> str:
         return f"Dataset({str(self.path)!r}, {len(self._clips)} clips, {self.frame_count} frames)"
+
+
+def _mapping_from_json(text: str | None, warn, path) -> dict | None:
+    """The importer's command mapping (JSON object), or None (absent or malformed, warned)."""
+    if text is None:
+        return None
+    try:
+        mapping = json.loads(text)
+    except json.JSONDecodeError:
+        mapping = None
+    if not isinstance(mapping, dict):
+        warn(f"{path}: the dataset's command mapping is malformed; it is ignored")
+        return None
+    return mapping
 
 
 def _camera_from_json(text: str | None) -> Camera | bool:

@@ -47,6 +47,9 @@ class DatasetWriter:
         Intrinsics of the images that will be added (all frames share its size).
     source : str
         Where the data comes from (kept in the ``imitgp/dataset`` record).
+    mapping : dict, optional
+        How the source's controls were turned into ``/cmd_vel`` (e.g. a tub's
+        steering to yaw rate), kept as JSON in the ``imitgp/dataset`` record.
     image_format : {'raw', 'png'}
         ``raw``: mono8 ``sensor_msgs/msg/Image`` on ``/camera/image_raw`` (default;
         fast to read). ``png``: ``CompressedImage`` on ``/camera/image_raw/compressed``.
@@ -72,6 +75,7 @@ class DatasetWriter:
         image_format: Literal["raw", "png"] = "raw",
         compression: Literal["zstd", "lz4", "none"] = "zstd",
         chunk_size: int = 1 << 20,
+        mapping: dict | None = None,
     ) -> None:
         if image_format not in ("raw", "png"):
             raise ValueError(f"image_format must be 'raw' or 'png', got {image_format!r}")
@@ -98,6 +102,7 @@ class DatasetWriter:
                 "created_by": f"imitgp {__version__}",
                 "source": source,
                 "camera": json.dumps(camera.to_dict()),
+                **({"mapping": json.dumps(mapping, sort_keys=True)} if mapping else {}),
             },
         )
 

@@ -16,68 +16,71 @@ import signal
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from imitgp.data.format import ClipInfo
 from imitgp.data.reader import Clip, Dataset
-from imitgp.errors import DatasetError, EvaluationError, ImitgpError, RecipeError
+from imitgp.errors import EvaluationError, ImitgpError, RecipeError
 from imitgp.evaluate.fitness import Evaluation, ImitationFitness
+from imitgp.evaluate.fitting import FitOptions
 from imitgp.program.tree import Program
 
-__all__ = ["ClipSet", "ProcessExecutor", "RayExecutor", "SerialExecutor", "load_clips", "make_executor"]
+__all__ = ["SETS", "ClipSet", "ProcessExecutor", "RayExecutor", "SerialExecutor", "load_clips", "make_executor"]
+
+SETS = ("train", "validation", "test")
 
 
 @dataclass(frozen=True)
 class ClipSet:
-    """Which clips of which dataset: what every worker loads.
+    """Which clips of which dataset, and how to score on them: what every worker loads.
 
     Attributes
     ----------
     path : str
         The dataset file.
-    train, validation : tuple of str
-        Clip names (names of cut pieces when ``clip_seconds`` > 0).
+    train, validation, test : tuple of ClipInfo
+        The clips (or cut pieces) of each set, as time ranges of the file.
     size : (width, height) or None
         Resize frames to this.
-    clip_seconds : float
-        Cut the stored clips into pieces of this length first (0: as stored).
+    rotation : str
+        The rotation source for flow de-rotation (:mod:`imitgp.evaluate.context`).
+    fit : FitOptions
+        What is fitted on the training clips.
+    limits : dict of output to (lo, hi), optional
+        The robot's command limits (cm/s, deg/s).
     """
 
     path: str
-    train: tuple[str, ...]
-    validation: tuple[str, ...] = ()
+    train: tuple[ClipInfo, ...]
+    validation: tuple[ClipInfo, ...] = ()
+    test: tuple[ClipInfo, ...] = ()
     size: tuple[int, int] | None = None
-    clip_seconds: float = 0.0
+    rotation: str = "auto"
+    fit: FitOptions = field(default_factory=FitOptions)
+    limits: dict | None = None
 
 
-def available_clips(ds: Dataset, clip_seconds: float) -> list:
-    """The dataset's clips, or their pieces of ``clip_seconds``."""
-    return ds.cut(seconds=clip_seconds) if clip_seconds > 0 else ds.clips
-
-
-def load_clips(spec: ClipSet) -> tuple[list[Clip], list[Clip]]:
-    """Read the train and validation clips of a clip set."""
+def load_clips(spec: ClipSet, sets: tuple[str, ...] = SETS) -> dict[str, list[Clip]]:
+    """Read the clips of each set asked for (the others empty)."""
     with Dataset.open(spec.path) as ds:
-        by_name = {c.name: c for c in available_clips(ds, spec.clip_seconds)}
-        missing = [n for n in (*spec.train, *spec.validation) if n not in by_name]
-        if missing:
-            raise DatasetError(f"{spec.path}: no clip named {missing[0]!r}")
-        train = [ds.clip(by_name[n], size=spec.size) for n in spec.train]
-        validation = [ds.clip(by_name[n], size=spec.size) for n in spec.validation]
-    return train, validation
+        return {which: [ds.clip(info, size=spec.size) for info in getattr(spec, which)] if which in sets else []
+                for which in SETS}
 
 
 class _Fitnesses:
-    """The fitness of the train clips and of the validation clips."""
+    """The fitness of each clip set; only the training clips fit programs."""
 
-    def __init__(self, train: list[Clip], validation: list[Clip], cache_bytes: int) -> None:
-        self.train = ImitationFitness(train, cache_bytes=cache_bytes)
-        self.validation = ImitationFitness(validation, cache_bytes=cache_bytes // 4) if validation else None
+    def __init__(self, clips: dict[str, list[Clip]], spec: ClipSet, cache_bytes: int) -> None:
+        self.fitness = {
+            which: ImitationFitness(clips[which], rotation=spec.rotation, fit=spec.fit, limits=spec.limits,
+                                    cache_bytes=cache_bytes if which == "train" else cache_bytes // 4)
+            for which in SETS if clips[which]}
 
     def run(self, programs: list[dict], which: str) -> list[dict]:
-        fitness = self.train if which == "train" else self.validation
+        fitness = self.fitness.get(which)
         if fitness is None:
-            raise ValueError("no validation clips")
-        return [fitness(Program.from_json(p)).to_json() for p in programs]
+            raise ValueError(f"no {which} clips")
+        return [fitness(Program.from_json(p), fit=which == "train").to_json() for p in programs]
 
 
 class SerialExecutor:
@@ -86,7 +89,7 @@ class SerialExecutor:
     workers = 1
 
     def __init__(self, spec: ClipSet, *, cache_bytes: int = 64 << 20) -> None:
-        self._fitness = _Fitnesses(*load_clips(spec), cache_bytes)
+        self._fitness = _Fitnesses(load_clips(spec), spec, cache_bytes)
 
     def evaluate(self, programs: Sequence[Program], which: str = "train") -> list[Evaluation]:
         return [Evaluation.from_json(e) for e in self._fitness.run([p.to_json() for p in programs], which)]
@@ -105,7 +108,7 @@ def _init_worker(spec: ClipSet, cache_bytes: int) -> None:
     import cv2
 
     cv2.setNumThreads(1)  # one process per core: no nested threading
-    _WORKER = _Fitnesses(*load_clips(spec), cache_bytes)
+    _WORKER = _Fitnesses(load_clips(spec), spec, cache_bytes)
 
 
 def _run_chunk(programs: list[dict], which: str) -> list[dict]:
@@ -123,7 +126,7 @@ class ProcessExecutor:
 
     def __init__(self, spec: ClipSet, *, workers: int = 0, cache_bytes: int = 64 << 20) -> None:
         self.workers = workers or os.cpu_count() or 1
-        load_clips(ClipSet(spec.path, spec.train[:1], (), spec.size, spec.clip_seconds))  # fail early here
+        load_clips(ClipSet(spec.path, spec.train[:1], size=spec.size), ("train",))  # fail early here
         # forkserver, not fork: a process forked after OpenCV started its thread pool can
         # deadlock in its first OpenCV call.
         context = multiprocessing.get_context("forkserver")
@@ -166,7 +169,7 @@ class RayExecutor:
         @ray.remote
         class _Actor:
             def __init__(self, clips, cache_bytes):
-                self.fitness = _Fitnesses(clips[0], clips[1], cache_bytes)
+                self.fitness = _Fitnesses(clips, spec, cache_bytes)
 
             def run(self, programs, which):
                 return self.fitness.run(programs, which)

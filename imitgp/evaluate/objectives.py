@@ -2,8 +2,10 @@
 
 F = sqrt(sum_i (f_Ri - f_Ai)^2) and Y = sqrt(sum_i (y_Ri - y_Ai)^2) over the frames
 of a clip, in cm/s and deg/s, averaged over clips; both minimised. The per-frame
-RMSE (F / sqrt(n)) is reported beside: unlike F it does not grow with clip length.
-An invalid evaluation scores NaN, which the evolution ranks worst.
+RMSE is reported beside, pooled over every frame of every clip
+(sqrt(sum_clips F^2 / sum_clips n)): unlike F it does not grow with clip length,
+and long clips weigh as many frames as they hold. An invalid evaluation scores
+NaN, which the evolution ranks worst.
 """
 
 from __future__ import annotations
@@ -44,8 +46,10 @@ def imitation_score(name: str, recorded_forward: np.ndarray, recorded_yaw: np.nd
 
 
 def mean_scores(scores: list[ClipScore]) -> dict[str, float]:
-    """F, Y and RMSEs averaged over clips (NaN if any clip is NaN)."""
-    if not scores:
+    """F and Y averaged over clips, RMSEs pooled over frames (NaN if any clip is NaN)."""
+    frames = sum(s.frames for s in scores)
+    if not scores or not frames:
         return {"F": np.nan, "Y": np.nan, "rmse_forward": np.nan, "rmse_yaw": np.nan}
-    return {key: float(np.mean([getattr(s, key) for s in scores]))
-            for key in ("F", "Y", "rmse_forward", "rmse_yaw")}
+    return {"F": float(np.mean([s.F for s in scores])), "Y": float(np.mean([s.Y for s in scores])),
+            "rmse_forward": float(np.sqrt(sum(s.F**2 for s in scores) / frames)),
+            "rmse_yaw": float(np.sqrt(sum(s.Y**2 for s in scores) / frames))}

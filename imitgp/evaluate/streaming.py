@@ -4,12 +4,17 @@
 the simulator and a robot call. Each node keeps its own state (the previous input
 of a two-frame filter, a recursive mean, the last N values), keyed like the
 batched interpreter's results, so both give the same commands on the same clip.
+The command tree's output is scaled, switched and bounded as the batched
+interpreter does (:func:`~imitgp.evaluate.batched.compose`).
 
 Rotation for flow de-rotation: the value passed in (odometry, or the simulator's
-true rotation); when None, the controller's own previous yaw command times ``dt``
-(what the robot was told to do). A step on which any scalar node is not finite
-(as the batched interpreter judges a clip), or whose evaluation raises, returns the
-safe command (0, 0) and counts a fault.
+true rotation); when None, the controller's ``rotation`` source decides: ``visual``
+(the default) estimates it from the previous and the current image
+(:func:`imitgp.vision.rotation.estimate_yaw`, as fitness does on a clip without
+odometry), ``none`` uses 0. Never the controller's own or a recorded command. A
+step on which any scalar node is not finite (as the batched interpreter judges a
+clip), or whose evaluation raises, returns the safe command (0, 0), bounded, and
+counts a fault.
 """
 
 from __future__ import annotations
@@ -21,14 +26,16 @@ import numpy as np
 
 from imitgp.data.camera import Camera
 from imitgp.evaluate._nodes import apply_step
-from imitgp.evaluate.batched import goal_command
+from imitgp.evaluate.batched import compose
 from imitgp.program.tree import Node, Program, filtered_image_node, walk
 from imitgp.program.types import Kind
 from imitgp.vision.registry import FrameContext
+from imitgp.vision.rotation import estimate_yaw
 
 __all__ = ["Controller"]
 
 _CHECKED = (Kind.REAL, Kind.COMMAND)
+LIVE_ROTATION_SOURCES = ("visual", "none")
 
 
 class Controller:
@@ -42,6 +49,8 @@ class Controller:
         an image of another size comes).
     keep : bool
         Keep every node's output of the last step in :attr:`outputs` (for viewers).
+    rotation : {'visual', 'none'}
+        Where the rotation comes from on a step given none (see the module docstring).
 
     Attributes
     ----------
@@ -51,17 +60,21 @@ class Controller:
         The most recent fault.
     """
 
-    def __init__(self, program: Program, camera: Camera, *, keep: bool = False) -> None:
+    def __init__(self, program: Program, camera: Camera, *, keep: bool = False,
+                 rotation: str = "visual") -> None:
+        if rotation not in LIVE_ROTATION_SOURCES:
+            raise ValueError(f"rotation must be one of {', '.join(LIVE_ROTATION_SOURCES)}, got {rotation!r} "
+                             "(odometry is passed to step())")
         self.program = program
         self.camera = camera
         self.keep = keep
+        self.rotation = rotation
         self.reset()
 
     def reset(self) -> None:
         """Forget all node state (a new clip or course)."""
         self._state: dict[str, Any] = {}
-        self._previous_yaw = 0.0
-        self._first = True
+        self._previous: np.ndarray | None = None
         self.faults = 0
         self.last_error: str | None = None
         self.outputs: dict[str, Any] = {}
@@ -77,7 +90,7 @@ class Controller:
         dt : float
             Seconds since the previous frame.
         rotation : float, optional
-            Heading change since the previous frame, rad, left positive.
+            Heading change since the previous frame, rad, left positive (odometry).
         target : (distance cm, direction deg), optional
             The target, for programs that read it (0, 0 when not given).
         """
@@ -85,14 +98,15 @@ class Controller:
         camera = self.camera
         if (camera.width, camera.height) != (frame.shape[1], frame.shape[0]):
             camera = camera.resized(frame.shape[1], frame.shape[0])
-        if rotation is None:
-            rotation = 0.0 if self._first else math.radians(self._previous_yaw) * dt
-        if self._first:
+        first = self._previous is None
+        if first:
             rotation = 0.0  # nothing to de-rotate against on the first frame
+        elif rotation is None:
+            rotation = estimate_yaw(self._previous, frame, k=camera.k) if self.rotation == "visual" else 0.0
+        self._previous = frame
         distance, direction = target if target is not None else (0.0, 0.0)
         ctx = FrameContext(frame, float(dt), float(rotation), float(distance), float(direction),
                            camera.k, None, (camera.width, camera.height))
-        self._first = False
         try:
             with np.errstate(all="ignore"):
                 forward, yaw = self._evaluate(ctx)
@@ -102,14 +116,14 @@ class Controller:
         if not (math.isfinite(forward) and math.isfinite(yaw)):
             self.faults += 1
             self.last_error = self.last_error or "non-finite command"
-            forward, yaw = 0.0, 0.0
-        self._previous_yaw = yaw
+            forward, yaw = (float(v) for v in self.program.bound(0.0, 0.0))
         return forward, yaw
 
     def _evaluate(self, ctx: FrameContext) -> tuple[float, float]:
         memo: dict[str, Any] = {}
         self.outputs = {}
         program = self.program
+        obstacle = None
         if program.structure == "restricted":
             detection = program.trees["detection"]
             obstacle = bool(self._eval(detection, ctx, memo, "detection"))
@@ -117,13 +131,9 @@ class Controller:
             if source is not None:
                 ctx = FrameContext(ctx.image, ctx.dt, ctx.rotation, ctx.target_distance,
                                    ctx.target_direction, ctx.camera_k, memo[source.hash], ctx.size)
-            command = self._eval(program.trees["command"], ctx, memo, "command")
-            if not obstacle:
-                forward, yaw = goal_command(program, ctx)
-                return float(forward), float(yaw)
-        else:
-            command = self._eval(program.trees["command"], ctx, memo, "command")
-        return float(command[0]), float(command[1])
+        command = np.asarray(self._eval(program.trees["command"], ctx, memo, "command"), np.float64)
+        forward, yaw = compose(program, command, obstacle, ctx)
+        return float(forward), float(yaw)
 
     def _eval(self, root: Node, ctx: FrameContext, memo: dict, prefix: str) -> Any:
         paths = {id(n): p for p, n in walk(root, prefix)} if self.keep else None

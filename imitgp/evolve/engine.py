@@ -22,7 +22,7 @@ import numpy as np
 
 from imitgp.evolve import nsga2
 from imitgp.program.grammar import Grammar
-from imitgp.program.operators import Limits, crossover, generate_program, mutate
+from imitgp.program.operators import Limits, crossover, generate_program, mutate, ramped_program
 from imitgp.program.tree import Program
 
 __all__ = [
@@ -54,6 +54,7 @@ class EvolutionConfig:
     limits: Limits = Limits()
     param_mutation: float = 0.0  # beyond the paper: per-node probability of a parameter step
     param_scale: float = 0.1
+    init: str = "grow"  # "grow" (the paper's generation) or "ramped" (ramped half-and-half)
 
 
 @dataclass
@@ -91,8 +92,12 @@ def initial_population(config: EvolutionConfig, grammars: Mapping[str, Grammar],
     for i in range(config.islands):
         rng = _rng(config, 0, i)
         mine = [s for k, s in enumerate(seeds) if k % config.islands == i][: config.population]
-        randoms = [generate_program(config.structure, grammars, rng, limits=config.limits)
-                   for _ in range(config.population - len(mine))]
+        if config.init == "ramped":
+            randoms = [ramped_program(k, config.structure, grammars, rng, limits=config.limits)
+                       for k in range(config.population - len(mine))]
+        else:
+            randoms = [generate_program(config.structure, grammars, rng, limits=config.limits)
+                       for _ in range(config.population - len(mine))]
         islands.append(mine + randoms)
     return islands
 

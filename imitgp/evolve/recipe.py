@@ -1,8 +1,9 @@
 """Experiment recipes (TOML): what to evolve on, how, and where the run goes.
 
 A recipe has the tables ``[dataset]``, ``[structure]``, ``[evolution]``,
-``[objectives]``, ``[executor]``, ``[output]`` and a list ``[[phases]]``; every key
-has a default (see :data:`SCHEMA`, or ``docs/recipes.md``). Paths inside a recipe
+``[learning]``, ``[limits]``, ``[objectives]``, ``[baselines]``, ``[executor]``,
+``[output]`` and a list ``[[phases]]``; every key has a default (see :data:`SCHEMA`;
+``docs/evolution.md`` and ``docs/learning.md`` explain them). Paths inside a recipe
 are relative to the recipe file. Loading checks every key and type and that the
 dataset, grammars and seed programs exist; an error is one line naming the file
 and the key, with a suggestion for a misspelt key.
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import math
 import os
 import tomllib
 from dataclasses import dataclass
@@ -21,7 +23,7 @@ from typing import Any
 
 from imitgp.errors import RecipeError
 
-__all__ = ["SCHEMA", "Recipe", "load_recipe", "to_toml"]
+__all__ = ["SCHEMA", "Recipe", "load_recipe", "parse_override", "schema_markdown", "to_toml"]
 
 _INT, _FLOAT, _STR, _BOOL = int, float, str, bool
 
@@ -46,13 +48,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "dataset": {
         "path": Key(_STR, "", "The dataset file (.mcap), relative to the recipe."),
-        "clips": Key(_list(str), [], "Clip names to use (empty: all)."),
-        "clip_seconds": Key(_FLOAT, 0.0, "Cut clips into pieces of this length, s (0: as stored).",
+        "clips": Key(_list(str), [], "Stored clips to use, by name or glob (empty: all)."),
+        "clip_seconds": Key(_FLOAT, 0.0, "Cut the chosen clips into pieces of this length, s (0: as stored).",
                             minimum=0.0),
-        "validation": Key(_FLOAT, 0.0, "Fraction of the clips held out for validation (every k-th clip).",
-                          minimum=0.0),
-        "validation_clips": Key(_list(str), [], "Explicit validation clips (instead of a fraction)."),
+        "test_clips": Key(_list(str), [], "Clips (or pieces) kept for the final test, scored once at the "
+                                          "end: names, globs (seg-002/*) or time ranges \"START:END\" in s."),
+        "validation": Key(_FLOAT, 0.0, "Fraction of the remaining clips held out for validation (evenly "
+                                       "spread).", minimum=0.0),
+        "validation_clips": Key(_list(str), [], "Explicit validation clips (names, globs or time ranges; "
+                                                "instead of a fraction)."),
         "size": Key(_list(int), [], "Resize frames to [width, height] (empty: as stored)."),
+        "rotation": Key(_STR, "auto", "Rotation that optical flow is de-rotated by: odometry, visual (from "
+                                      "the images), none, or auto (odometry when recorded, else visual). "
+                                      "Never the recorded commands.",
+                        choices=("auto", "odometry", "visual", "none")),
     },
     "structure": {
         "kind": Key(_STR, "command", "Controller structure.", choices=("command", "free", "restricted")),
@@ -74,9 +83,33 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   minimum=0.0),
         "parameter_scale": Key(_FLOAT, 0.1, "Size of a parameter step, in standard deviations (normal) or "
                                             "half ranges (uniform).", minimum=0.0),
+        "init": Key(_STR, "grow", "First population: grow (the paper: every rule that fits the depth, with "
+                                  "its probability) or ramped (ramped half-and-half under the grammar: depth "
+                                  "bounds 3..max_depth, full and grow alternately).", choices=("grow", "ramped")),
         "migration_interval": Key(_INT, 10, "Generations between migrations.", minimum=1),
         "migrants": Key(_INT, 5, "Migrants sent to the next island.", minimum=0),
         "seed": Key(_INT, 1, "Random seed: the same recipe and seed give the same run."),
+    },
+    "learning": {
+        "coefficients": Key(_BOOL, True, "Fit the coefficients of the window integrals an output sums "
+                                         "(through add/subtract/temporalRegularize) by least squares on the "
+                                         "training clips, and keep them (Lamarckian local optimisation)."),
+        "scaling": Key(_BOOL, True, "Linear scaling of each output (Keijzer 2003): slope and offset fitted "
+                                    "by least squares on the training clips, stored in the program."),
+        "folds": Key(_INT, 8, "Score what is fitted out of fold: the training clips in this many contiguous "
+                              "groups, each predicted by the fit on the others (0 or 1: in-sample scores).",
+                     minimum=0),
+    },
+    "limits": {
+        "forward": Key(_list(float), [-100.0, 100.0], "The robot's forward speed limits [lo, hi], cm/s: "
+                                                         "commands are clipped to them."),
+        "yaw": Key(_list(float), [-180.0, 180.0], "The robot's yaw rate limits [lo, hi], deg/s."),
+    },
+    "baselines": {
+        "enabled": Key(_BOOL, True, "Fit the constant predictor and ridge BC on the training clips and "
+                                    "score them beside the evolved program."),
+        "ridge_width": Key(_INT, 16, "Width in pixels of the frames ridge BC reads (height by aspect).",
+                           minimum=1),
     },
     "objectives": {
         "size": Key(_BOOL, False, "Add program size as a third objective (against bloat)."),
@@ -159,6 +192,11 @@ class Recipe:
         self.description: str = data["description"]
         self.phases = [SimpleNamespace(**p) for p in data["phases"]]
 
+    @property
+    def limits_dict(self) -> dict[str, tuple[float, float]]:
+        """The ``[limits]`` table as ``{output: (lo, hi)}``."""
+        return {key: (float(v[0]), float(v[1])) for key, v in vars(self.limits).items()}
+
     def resolve(self, relative: str) -> Path:
         """A path of the recipe, relative to the recipe file."""
         path = Path(relative).expanduser()
@@ -178,6 +216,20 @@ class Recipe:
         return len(self.phases) - 1
 
 
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``"learning.folds=0"`` -> ("learning", "folds", 0): a recipe value from the command line,
+    the value read as TOML (``true``, ``[0.0, 60.0]``, ``"visual"``; a bare word is a string)."""
+    key, sep, raw = text.partition("=")
+    section, dot, name = key.strip().partition(".")
+    if not sep or not dot or not section or not name:
+        raise RecipeError(f"--set {text!r}: write TABLE.KEY=VALUE, e.g. --set evolution.generations=10")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return section, name, value
+
+
 def load_recipe(path: str | os.PathLike, overrides: dict[str, dict[str, Any]] | None = None) -> Recipe:
     """Read and check a recipe; ``overrides`` (``{"evolution": {"seed": 3}}``) win over the file."""
     path = Path(path)
@@ -188,7 +240,12 @@ def load_recipe(path: str | os.PathLike, overrides: dict[str, dict[str, Any]] | 
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise RecipeError(f"recipe {path.name}: not valid TOML ({error})") from None
     for section, values in (overrides or {}).items():
-        raw.setdefault(section, {}).update(values)
+        if section == "":
+            raw.update(values)
+            continue
+        if not isinstance(raw.setdefault(section, {}), dict):
+            raise RecipeError(f"recipe {path.name}: [{section}] must be a table")
+        raw[section].update(values)
     where_file = f"recipe {path.name}:"
     tables = [s for s in SCHEMA if s] + ["phases"]
     data: dict[str, Any] = {}
@@ -249,6 +306,12 @@ def _check_files(recipe: Recipe, where: str) -> None:
     if not 0.0 <= recipe.dataset.validation < 1.0:
         raise RecipeError(f"{where} [dataset] validation must be a fraction in [0, 1), got "
                           f"{recipe.dataset.validation}")
+    if recipe.dataset.validation and recipe.dataset.validation_clips:
+        raise RecipeError(f"{where} [dataset] give validation (a fraction) or validation_clips, not both")
+    for key in ("forward", "yaw"):
+        pair = getattr(recipe.limits, key)
+        if len(pair) != 2 or not all(math.isfinite(v) for v in pair) or not pair[0] < pair[1]:
+            raise RecipeError(f"{where} [limits] {key} must be [lo, hi] with lo < hi, got {pair}")
     for key in ("grammar", "detection_grammar"):
         value = getattr(recipe.structure, key)
         if value and not recipe.resolve(value).is_file():
@@ -283,3 +346,19 @@ def to_toml(data: dict[str, Any]) -> str:
     for phase in data.get("phases", []):
         lines += ["", "[[phases]]"] + [f"{k} = {scalar(v)}" for k, v in phase.items()]
     return "\n".join(lines) + "\n"
+
+
+def schema_markdown() -> str:
+    """Every table and key with its default and meaning, as the Markdown of docs/evolution.md."""
+    def shown(value: Any) -> str:
+        return "`" + to_toml({"v": value}).split(" = ", 1)[1].strip() + "`"
+
+    out = []
+    for section, keys in [*SCHEMA.items(), ("[phases]", PHASE_KEYS)]:
+        title = "top level" if not section else f"[{section}]"
+        out += [f"**{title}**", "", "| key | default | meaning |", "|---|---|---|"]
+        for name, key in keys.items():
+            doc = key.doc + (f" One of {', '.join(key.choices)}." if key.choices else "")
+            out.append(f"| `{name}` | {shown(key.default)} | {doc} |")
+        out.append("")
+    return "\n".join(out)

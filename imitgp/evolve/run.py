@@ -5,7 +5,9 @@ The run directory (DESIGN.md "Run directory"):
 ``recipe.toml``
     the recipe with every default filled in and paths made absolute;
 ``run.json``
-    versions, seed, dataset fingerprint, clips, status, timings;
+    versions, seed, dataset fingerprint, clips of each set, rotation source, what
+    is fitted, the baselines (constant predictor and ridge BC) on every set, the
+    test scores of ``best.json``, status, timings;
 ``history.parquet``
     one row per evaluated individual (``set = train``) and per front member scored
     on the validation clips (``set = validation``): generation, island, phase,
@@ -18,7 +20,13 @@ The run directory (DESIGN.md "Run directory"):
     the lowest-Y program after each generation (JSON lines), for the run views;
 ``best.json``
     the selected controller (by default the front's lowest Y), a program file
-    that ``inspect``, ``eval`` and ``drive`` read.
+    that ``inspect``, ``eval`` and ``drive`` read, with its validation and test
+    scores and the baselines' beside them.
+
+With ``[learning]`` fitting, an evaluation returns the fitted program (fitted
+coefficients, output scaling) and that is what the population keeps
+(Lamarckian); the archive knows both the offspring's and the fitted program's
+hash, and the history records the fitted one.
 
 ``--resume`` continues from the checkpoint and ends with the same front as an
 uninterrupted run with the same seed (the engine's randomness depends only on the
@@ -32,6 +40,7 @@ import json
 import math
 import os
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,9 +49,11 @@ import numpy as np
 
 from imitgp import __version__
 from imitgp.data.reader import Dataset
-from imitgp.errors import ImitgpError, ProgramError, RecipeError, RunInterrupted
-from imitgp.evaluate.executor import ClipSet, available_clips, make_executor
+from imitgp.data.select import split_clips
+from imitgp.errors import DatasetError, ImitgpError, ProgramError, RecipeError, RunInterrupted
+from imitgp.evaluate.executor import ClipSet, load_clips, make_executor
 from imitgp.evaluate.fitness import Evaluation
+from imitgp.evaluate.fitting import FitOptions
 from imitgp.evolve import engine
 from imitgp.evolve.recipe import Recipe, load_recipe, to_toml
 from imitgp.program.grammar import GRAMMAR_DIR, Grammar, load_grammar
@@ -58,8 +69,8 @@ DEFAULT_GRAMMARS = {
     "free": {"command": "free"},
     "restricted": {"command": "restricted-command", "detection": "restricted-detection"},
 }
-HISTORY_COLUMNS = ["generation", "island", "phase", "set", "hash", "F", "Y", "rmse_forward", "rmse_yaw",
-                   "size", "depth", "rank", "seconds", "error"]
+HISTORY_COLUMNS = ["generation", "island", "phase", "set", "hash", "evaluated", "F", "Y", "rmse_forward",
+                   "rmse_yaw", "size", "depth", "rank", "seconds", "error"]
 
 
 @dataclass
@@ -76,6 +87,7 @@ class GenerationReport:
     front_size: int
     validation: float | None
     migrated: bool
+    baselines: dict | None = None  # the baselines' scores on the validation clips (else train)
 
 
 @dataclass
@@ -88,6 +100,8 @@ class Plan:
     seeds: list[Program]
     config: engine.EvolutionConfig
     camera: dict
+    rotation: str = "auto"  # the source the clips use (auto resolved; "mixed" when they differ)
+    baselines: dict | None = None  # their scores per set (run.json "baselines")
 
 
 def _grammars(recipe: Recipe) -> dict[str, Grammar]:
@@ -112,45 +126,26 @@ def _grammars(recipe: Recipe) -> dict[str, Grammar]:
     return grammars
 
 
-def _split(names: list[str], recipe: Recipe) -> tuple[list[str], list[str]]:
-    if recipe.dataset.validation_clips:
-        missing = [n for n in recipe.dataset.validation_clips if n not in names]
-        if missing:
-            raise RecipeError(f"recipe {recipe.path.name}: [dataset] validation_clips: no clip {missing[0]!r}")
-        validation = list(recipe.dataset.validation_clips)
-    elif recipe.dataset.validation > 0:
-        count = max(1, round(recipe.dataset.validation * len(names)))
-        picks = np.unique(np.linspace(0, len(names) - 1, count + 2)[1:-1].round().astype(int))
-        validation = [names[k] for k in picks]
-    else:
-        validation = []
-    train = [n for n in names if n not in validation]
-    if not train:
-        raise RecipeError(f"recipe {recipe.path.name}: [dataset] leaves no training clip")
-    return train, validation
-
-
 def prepare(recipe: Recipe) -> Plan:
     """Resolve grammars, clips, seeds and the engine's configuration (checking everything)."""
     grammars = _grammars(recipe)
     path = recipe.resolve(recipe.dataset.path)
+    where = f"recipe {recipe.path.name}: [dataset]"
+    size = tuple(recipe.dataset.size) if recipe.dataset.size else None
     with Dataset.open(path) as ds:
-        infos = available_clips(ds, recipe.dataset.clip_seconds)
-        names = [c.name for c in infos]
-        if recipe.dataset.clips:
-            unknown = [n for n in recipe.dataset.clips if n not in names]
-            if unknown:
-                raise RecipeError(f"recipe {recipe.path.name}: [dataset] clips: no clip {unknown[0]!r} in "
-                                  f"{path.name} (it has {', '.join(names[:8])}{' ...' if len(names) > 8 else ''})")
-            names = list(recipe.dataset.clips)
-        by_name = {c.name: c for c in infos}
-        empty = [n for n in names if by_name[n].frames == 0]
-        if empty:
-            raise RecipeError(f"recipe {recipe.path.name}: [dataset] clip {empty[0]!r} of {path.name} holds no "
-                              "frame; leave it out with [dataset] clips")
-        size = tuple(recipe.dataset.size) if recipe.dataset.size else None
-        first = ds.clip(names[0], size=size)
-    train, validation = _split(names, recipe)
+        try:
+            split = split_clips(ds, clips=recipe.dataset.clips, clip_seconds=recipe.dataset.clip_seconds,
+                                test=recipe.dataset.test_clips, validation=recipe.dataset.validation_clips,
+                                validation_fraction=recipe.dataset.validation)
+        except DatasetError as error:
+            raise RecipeError(f"{where} {error}") from None
+        first = ds.clip(split.train[0], size=size)
+    from imitgp.evaluate.context import rotation_source
+
+    try:
+        rotation = rotation_source(first, recipe.dataset.rotation)
+    except ImitgpError as error:
+        raise RecipeError(f"{where} rotation: {error}") from None
     seeds = []
     where = f"recipe {recipe.path.name}: [structure] seeds:"
     for seed_file in recipe.structure.seeds:
@@ -171,10 +166,13 @@ def prepare(recipe: Recipe) -> Plan:
         structure=recipe.structure.kind, islands=ev.islands, population=ev.population, crossover=ev.crossover,
         mutation=ev.mutation, migration_interval=ev.migration_interval, migrants=min(ev.migrants, ev.population),
         seed=ev.seed, size_objective=recipe.objectives.size, param_mutation=ev.parameter_mutation,
-        param_scale=ev.parameter_scale,
+        param_scale=ev.parameter_scale, init=ev.init,
         limits=Limits(recipe.structure.max_depth, recipe.structure.max_size))
-    clips = ClipSet(str(path), tuple(train), tuple(validation), size, recipe.dataset.clip_seconds)
-    return Plan(recipe, grammars, clips, seeds, config, first.camera.to_dict())
+    clips = ClipSet(str(path), split.train, split.validation, split.test, size, recipe.dataset.rotation,
+                    FitOptions(coefficients=recipe.learning.coefficients, scaling=recipe.learning.scaling,
+                               folds=recipe.learning.folds),
+                    recipe.limits_dict)
+    return Plan(recipe, grammars, clips, seeds, config, first.camera.to_dict(), rotation)
 
 
 def _fingerprint(path: str) -> str:
@@ -227,8 +225,9 @@ class _History:
         self.rows = {c: [table[c][i] for i in keep] for c in HISTORY_COLUMNS}
 
     def add(self, generation: int, island: int, phase: int, which: str, program: Program,
-            evaluation: Evaluation, rank: int) -> None:
-        values = [generation, island, phase, which, program.hash, evaluation.F, evaluation.Y,
+            evaluation: Evaluation, rank: int, evaluated: str | None = None) -> None:
+        """A row; ``program`` is the one kept (fitted), ``evaluated`` the offspring's hash."""
+        values = [generation, island, phase, which, program.hash, evaluated or program.hash, evaluation.F, evaluation.Y,
                   evaluation.rmse_forward, evaluation.rmse_yaw, program.size, program.depth, rank,
                   evaluation.seconds, evaluation.error]
         for column, value in zip(HISTORY_COLUMNS, values):
@@ -239,7 +238,8 @@ class _History:
         import pyarrow.parquet as pq
 
         schema = pa.schema([("generation", pa.int32()), ("island", pa.int16()), ("phase", pa.int16()),
-                            ("set", pa.string()), ("hash", pa.string()), ("F", pa.float64()),
+                            ("set", pa.string()), ("hash", pa.string()), ("evaluated", pa.string()),
+                            ("F", pa.float64()),
                             ("Y", pa.float64()), ("rmse_forward", pa.float64()), ("rmse_yaw", pa.float64()),
                             ("size", pa.int32()), ("depth", pa.int16()), ("rank", pa.int32()),
                             ("seconds", pa.float64()), ("error", pa.string())])
@@ -304,19 +304,48 @@ def _restore(path: Path) -> tuple[engine.EvolutionState, dict]:
         raise RecipeError(f"{path}: the checkpoint is damaged ({error})") from None
 
 
+class _Fitted(OrderedDict):
+    """Program hash -> the program the population keeps for it (fitted, limits set), for the
+    recent ones: an offspring equal to one evaluated before takes its fitted form from here.
+    One that fell out (or is unknown after a resume) is evaluated again, with the same result."""
+
+    def __init__(self, capacity: int) -> None:
+        super().__init__()
+        self.capacity = capacity
+
+    def keep(self, key: str, program: Program) -> None:
+        self[key] = program
+        self.move_to_end(key)
+        while len(self) > self.capacity:
+            self.popitem(last=False)
+
+
 def _evaluate_new(programs: list[Program], executor, state: engine.EvolutionState,
-                  config: engine.EvolutionConfig) -> dict[str, Evaluation]:
-    """Evaluate the programs not in the archive yet (each distinct one once)."""
+                  config: engine.EvolutionConfig, fitted: _Fitted) -> dict[str, tuple[Program, Evaluation]]:
+    """Evaluate the programs not in the archive yet (each distinct one once).
+
+    Returns, for each newly archived hash, the program kept for it and its evaluation.
+    """
     todo: dict[str, Program] = {}
     for p in programs:
-        if p.hash not in state.archive and p.hash not in todo:
+        if not (p.hash in state.archive and p.hash in fitted) and p.hash not in todo:
             todo[p.hash] = p
     results = executor.evaluate(list(todo.values())) if todo else []
     out = {}
     for (key, program), result in zip(todo.items(), results):
-        state.archive[key] = engine.objective_vector(result.F, result.Y, program.size, config)
-        out[key] = result
+        kept = Program.from_json(result.program) if result.program is not None else program
+        fresh = key not in state.archive
+        if fresh:
+            state.archive[key] = engine.objective_vector(result.F, result.Y, kept.size, config)
+            out[key] = (kept, result)
+        state.archive.setdefault(kept.hash, state.archive[key])
+        fitted.keep(key, kept)
+        fitted.keep(kept.hash, kept)
     return out
+
+
+def _kept(programs: list[Program], fitted: _Fitted) -> list[Program]:
+    return [fitted.get(p.hash, p) for p in programs]
 
 
 def _ranks(objectives: np.ndarray) -> np.ndarray:
@@ -332,8 +361,15 @@ def _select(front: list[tuple[Program, np.ndarray]], criterion: str) -> tuple[Pr
 
 def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = None, seed: int | None = None,
            workers: int | None = None, resume: str | os.PathLike | None = None,
-           progress: Callable[[GenerationReport], None] | None = None) -> Path:
+           progress: Callable[[GenerationReport], None] | None = None,
+           overrides: dict[str, dict] | None = None) -> Path:
     """Run (or resume) an experiment; returns the run directory.
+
+    Parameters
+    ----------
+    overrides : dict, optional
+        Recipe values that win over the file, ``{"learning": {"folds": 0}}`` (``--set``);
+        ``seed`` and ``workers`` win over both.
 
     Raises
     ------
@@ -342,7 +378,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     RunInterrupted
         On Ctrl-C, after the checkpoint of the last complete generation.
     """
-    overrides: dict = {}
+    overrides = {section: dict(values) for section, values in (overrides or {}).items()}
     if seed is not None:
         overrides.setdefault("evolution", {})["seed"] = seed
     if workers is not None:
@@ -384,10 +420,16 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         state, validation_scores = None, {}
     history = _History(run_dir / "history.parquet")
     best_log = _BestLog(run_dir / "best-by-generation.jsonl")
+    clips = plan.clips
     run_info = {
         "imitgp": __version__, "recipe": str(recipe.path), "name": recipe.name, "seed": plan.config.seed,
-        "dataset": plan.clips.path, "dataset_blake2": _fingerprint(plan.clips.path),
-        "train_clips": list(plan.clips.train), "validation_clips": list(plan.clips.validation),
+        "dataset": clips.path, "dataset_blake2": _fingerprint(clips.path),
+        "train_clips": [c.name for c in clips.train], "validation_clips": [c.name for c in clips.validation],
+        "test_clips": [c.name for c in clips.test], "rotation": plan.rotation,
+        "learning": {"coefficients": clips.fit.coefficients, "scaling": clips.fit.scaling,
+                     "folds": clips.fit.folds},
+        "limits": {k: list(v) for k, v in (clips.limits or {}).items()},
+        "populations": _population_count(plan),
         "camera": plan.camera, "status": "running", "started": time.time(),
     }
     if resume is not None and (run_dir / "run.json").is_file():
@@ -395,6 +437,9 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
                     "resumed": time.time()}
         history.load(state.generation)
         best_log.load(state.generation)
+    if "baselines" not in run_info:
+        run_info["baselines"] = compute_baselines(plan)
+    plan.baselines = run_info["baselines"]
     _write_json(run_dir / "run.json", run_info)
     try:
         executor = make_executor(recipe.executor.kind, plan.clips, workers=recipe.executor.workers,
@@ -402,9 +447,9 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         try:
             state, validation_scores = _loop(plan, executor, state, validation_scores, history, best_log,
                                              run_dir, progress)
+            best = _finish(plan, state, validation_scores, run_dir, executor, run_info["baselines"])
         finally:
             executor.close()
-        _finish(plan, state, validation_scores, run_dir)
     except KeyboardInterrupt:
         run_info["status"] = "interrupted"
         _write_json(run_dir / "run.json", run_info)
@@ -419,9 +464,18 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         _write_json(run_dir / "run.json", run_info)
         raise
     run_info.update(status="finished", finished=time.time(), generations=state.generation,
-                    evaluations=len(state.archive))
+                    evaluations=len(state.archive),
+                    best={key: best.get(key) for key in ("F", "Y", "size", "validation", "test")})
     _write_json(run_dir / "run.json", run_info)
     return run_dir
+
+
+def _population_count(plan: Plan) -> dict:
+    """How many populations the run evaluates (docs/evolution.md, "What a run evaluates")."""
+    config = plan.config
+    return {"islands": config.islands, "population": config.population,
+            "generations": plan.recipe.total_generations,
+            "at_most_evaluations": config.islands * config.population * (plan.recipe.total_generations + 1)}
 
 
 def _last_generation(run_dir: Path) -> int | str:
@@ -437,25 +491,30 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
     total = recipe.total_generations
     started, evaluated = time.perf_counter(), 0
     first_generation = state.generation if state is not None else 0  # for the time-left estimate
+    fitted = _Fitted(8 * config.islands * config.population)
+    for island in state.islands if state is not None else []:
+        for program in island.programs:
+            fitted.keep(program.hash, program)
     if state is None:
         islands = engine.initial_population(config, plan.grammars, plan.seeds)
         state = engine.EvolutionState(0, [])
-        results = _evaluate_new([p for island in islands for p in island], executor, state, config)
+        results = _evaluate_new([p for island in islands for p in island], executor, state, config, fitted)
         evaluated += len(results)
         for i, programs in enumerate(islands):
             objectives = np.asarray([state.archive[p.hash] for p in programs], np.float64)
-            state.islands.append(engine.Island(programs, objectives))
+            state.islands.append(engine.Island(_kept(programs, fitted), objectives))
             ranks = _ranks(objectives)
             for program, rank in zip(programs, ranks):
                 if program.hash in results:
-                    history.add(0, i, 0, "train", program, results.pop(program.hash), int(rank))
+                    kept, result = results.pop(program.hash)
+                    history.add(0, i, 0, "train", kept, result, int(rank), program.hash)
         _validate(plan, executor, state, validation_scores, history, 0)
         _save(state, validation_scores, history, best_log, run_dir, plan)
         _report(progress, state, plan, evaluated, started, False, first_generation)
     patience = recipe.objectives.early_stopping
     while state.generation < total and not (patience and state.stale >= patience):
         offspring = engine.breed(state, config, plan.grammars)
-        results = _evaluate_new([p for children in offspring for p in children], executor, state, config)
+        results = _evaluate_new([p for children in offspring for p in children], executor, state, config, fitted)
         evaluated += len(results)
         generation, phase = state.generation + 1, recipe.phase_of(state.generation + 1)
         for i, children in enumerate(offspring):
@@ -463,7 +522,9 @@ def _loop(plan: Plan, executor, state, validation_scores: dict, history: _Histor
             ranks = _ranks(combined)[len(state.islands[i].programs):]
             for child, rank in zip(children, ranks):
                 if child.hash in results:
-                    history.add(generation, i, phase, "train", child, results.pop(child.hash), int(rank))
+                    kept, result = results.pop(child.hash)
+                    history.add(generation, i, phase, "train", kept, result, int(rank), child.hash)
+        offspring = [_kept(children, fitted) for children in offspring]
         engine.survive(state, offspring, config)
         migrated = engine.migrate(state, config)
         _validate(plan, executor, state, validation_scores, history, phase)
@@ -479,7 +540,7 @@ def _validate(plan: Plan, executor, state, scores: dict, history: _History, phas
     front = engine.front_of(state)
     todo = [p for p, _ in front if p.hash not in scores]
     for program, result in zip(todo, executor.evaluate(todo, "validation") if todo else []):
-        scores[program.hash] = [result.F, result.Y]
+        scores[program.hash] = [result.F, result.Y, result.rmse_forward, result.rmse_yaw]
         history.add(state.generation, -1, phase, "validation", program, result, 0)
     column = {"F": 0, "Y": 1, "sum": None}[plan.recipe.objectives.select]
     values = [scores[p.hash] for p, _ in front]
@@ -498,18 +559,34 @@ def _save(state, validation_scores, history: _History, best_log: _BestLog, run_d
     _write_front(plan, state, validation_scores, run_dir)
 
 
+def _scores(values) -> dict:
+    """F, Y and pooled RMSEs as JSON (null where the program failed)."""
+    names = ("F", "Y", "rmse_forward", "rmse_yaw")
+    return {name: _finite_or_none(value) for name, value in zip(names, values)}
+
+
+def _clip_ranges(infos) -> list[dict]:
+    return [{"name": c.name, "start_ns": c.start_ns, "end_ns": c.end_ns, "frames": c.frames} for c in infos]
+
+
 def _program_record(plan: Plan, program: Program, values, validation: list | None, generation: int,
-                    run_dir: Path) -> Program:
+                    run_dir: Path, extra: dict | None = None) -> Program:
     objectives = {"F": float(values[0]), "Y": float(values[1]), "size": program.size}
     if validation is not None:  # null where the program failed on the validation clips
-        objectives["validation"] = {"F": _finite_or_none(validation[0]), "Y": _finite_or_none(validation[1])}
+        objectives["validation"] = _scores(validation)
+    objectives.update(extra or {})
+    clips = plan.clips
     provenance = {"run": str(run_dir.resolve()), "recipe": str(plan.recipe.path), "generation": generation,
-                  "seed": plan.config.seed, "dataset": plan.clips.path, "train_clips": list(plan.clips.train),
-                  "validation_clips": list(plan.clips.validation), "hash": program.hash,
-                  "clip_size": list(plan.clips.size) if plan.clips.size else None,
-                  "clip_seconds": plan.clips.clip_seconds}
-    return Program(program.structure, program.trees, program.params,
-                   program.grammar or plan.grammars["command"].name, plan.camera, objectives, provenance)
+                  "seed": plan.config.seed, "dataset": clips.path, "rotation": plan.rotation,
+                  "train_clips": [c.name for c in clips.train],
+                  "validation_clips": [c.name for c in clips.validation],
+                  "test_clips": [c.name for c in clips.test],
+                  "clip_ranges": {which: _clip_ranges(getattr(clips, which))
+                                  for which in ("train", "validation", "test")},
+                  "hash": program.hash, "clip_size": list(clips.size) if clips.size else None,
+                  "clip_seconds": plan.recipe.dataset.clip_seconds}
+    return program.replace(grammar=program.grammar or plan.grammars["command"].name, camera=plan.camera,
+                           objectives=objectives, provenance=provenance)
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -524,13 +601,38 @@ def _write_front(plan: Plan, state, validation_scores: dict, run_dir: Path) -> l
     return front
 
 
-def _finish(plan: Plan, state, validation_scores: dict, run_dir: Path) -> None:
+def _finish(plan: Plan, state, validation_scores: dict, run_dir: Path, executor, baselines: dict | None) -> dict:
+    """Select ``best.json``, score it once on the test clips, write it; returns its objectives."""
     front = engine.front_of(state)
     if not front:
         raise RecipeError(f"{run_dir}: every program failed to evaluate; see history.parquet's error column")
     best, values = _select(front, plan.recipe.objectives.select)
-    _program_record(plan, best, values, validation_scores.get(best.hash), state.generation,
-                    run_dir).save(run_dir / "best.json")
+    extra: dict = {}
+    if plan.clips.test:
+        (result,) = executor.evaluate([best], "test")
+        extra["test"] = _scores([result.F, result.Y, result.rmse_forward, result.rmse_yaw])
+    if baselines:
+        extra["baselines"] = {which: scores for which, scores in baselines.items() if which != "fitted"}
+    record = _program_record(plan, best, values, validation_scores.get(best.hash), state.generation, run_dir, extra)
+    record.save(run_dir / "best.json")
+    return dict(record.objectives)
+
+
+def compute_baselines(plan: Plan) -> dict | None:
+    """The constant predictor and ridge BC fitted on the training clips, scored on every set."""
+    if not plan.recipe.baselines.enabled:
+        return None
+    from imitgp.evaluate.baselines import fit_baselines
+
+    clips = load_clips(plan.clips)
+    fitted = fit_baselines(clips["train"], ridge_width=plan.recipe.baselines.ridge_width,
+                           limits=plan.clips.limits)
+    out: dict = {"fitted": fitted.describe()}
+    for which, chosen in clips.items():
+        if chosen:
+            out[which] = {name: {k: _finite_or_none(v) for k, v in scores.items()}
+                          for name, scores in fitted.scores(chosen).items()}
+    return out
 
 
 def _report(progress, state, plan: Plan, evaluated: int, started: float, migrated: bool,
@@ -550,7 +652,15 @@ def _report(progress, state, plan: Plan, evaluated: int, started: float, migrate
                               len(state.archive), evaluated / elapsed if elapsed > 0 else 0.0, left,
                               len(engine.front_of(state)),
                               state.best_validation if math.isfinite(state.best_validation) else None,
-                              migrated))
+                              migrated, _targets(plan)))
+
+
+def _targets(plan: Plan) -> dict | None:
+    baselines = plan.baselines or {}
+    for which in ("validation", "train"):
+        if baselines.get(which):
+            return {"set": which, **baselines[which]}
+    return None
 
 
 def load_front(run_dir: str | os.PathLike) -> list[Program]:

@@ -20,9 +20,10 @@ import numpy as np
 
 from imitgp.errors import ProgramError
 from imitgp.program.grammar import Grammar, Rule
-from imitgp.program.tree import GOAL_PARAMS, STRUCTURES, Node, Program
+from imitgp.program.tree import GOAL_PARAMS, STRUCTURES, Node, Program, replace_at
 
-__all__ = ["Limits", "annotate", "annotate_program", "crossover", "generate", "generate_program", "mutate"]
+__all__ = ["Limits", "annotate", "annotate_program", "crossover", "generate", "generate_program", "mutate",
+           "ramped_program"]
 
 
 @dataclass(frozen=True)
@@ -38,16 +39,26 @@ def _choose(rules: list[Rule], rng: np.random.Generator) -> Rule:
     return rules[int(rng.choice(len(rules), p=weights / weights.sum()))]
 
 
-def generate(grammar: Grammar, rng: np.random.Generator, *, max_depth: int, symbol: str | None = None) -> Node:
-    """Derive a random tree from ``symbol`` (default: the start) within ``max_depth``."""
+def generate(grammar: Grammar, rng: np.random.Generator, *, max_depth: int, symbol: str | None = None,
+             full: bool = False) -> Node:
+    """Derive a random tree from ``symbol`` (default: the start) within ``max_depth``.
+
+    ``full`` (Koza's "full" method under a grammar): where a rule that applies a primitive
+    to non-terminals fits in the depth left, only such rules are chosen (with their
+    probabilities renormalised), so every branch grows until the depth bound forces a
+    terminal. The default ("grow") chooses among every rule that fits.
+    """
     symbol = symbol or grammar.start
     fitting = [r for r in grammar.rules[symbol] if grammar.rule_depth(r) <= max_depth]
     if not fitting:
         raise ProgramError(f"{grammar.source}: {symbol} cannot be derived within depth {max_depth} "
                            f"(it needs {grammar.min_depth(symbol)})")
+    if full:
+        growing = [r for r in fitting if r.args or r.form == "chain"]
+        fitting = growing or fitting
     rule = _choose(fitting, rng)
     if rule.form == "chain":
-        return generate(grammar, rng, max_depth=max_depth, symbol=rule.name)
+        return generate(grammar, rng, max_depth=max_depth, symbol=rule.name, full=full)
     if rule.form == "class":
         spec = grammar.primitives_of(rule)
         names = [s.name for s, _ in spec]
@@ -58,21 +69,39 @@ def generate(grammar: Grammar, rng: np.random.Generator, *, max_depth: int, symb
     from imitgp.vision.registry import get
 
     params = get(op).sample_params(rng)
-    children = tuple(generate(grammar, rng, max_depth=max_depth - 1, symbol=arg) for arg in rule.args)
+    children = tuple(generate(grammar, rng, max_depth=max_depth - 1, symbol=arg, full=full) for arg in rule.args)
     return Node(op, params, children, symbol)
 
 
 def generate_program(structure: str, grammars: Mapping[str, Grammar], rng: np.random.Generator, *,
-                     limits: Limits = Limits()) -> Program:
-    """A random program of a structure: one tree per grammar, plus go-to-goal parameters."""
-    trees = {name: _generate_limited(grammars[name], rng, limits) for name in STRUCTURES[structure]}
+                     limits: Limits = Limits(), depth: int | None = None, full: bool = False) -> Program:
+    """A random program of a structure: one tree per grammar, plus go-to-goal parameters.
+
+    ``depth`` (default: the limit's) and ``full`` are for ramped half-and-half
+    initialisation (:func:`ramped_program`).
+    """
+    trees = {name: _generate_limited(grammars[name], rng, limits, depth, full) for name in STRUCTURES[structure]}
     params = {name: spec.sample(rng) for name, spec in GOAL_PARAMS.items()} if structure == "restricted" else {}
     return Program(structure, trees, params, grammar=grammars["command"].name)
 
 
-def _generate_limited(grammar: Grammar, rng: np.random.Generator, limits: Limits) -> Node:
-    for _ in range(100):
-        tree = generate(grammar, rng, max_depth=limits.max_depth)
+def ramped_program(index: int, structure: str, grammars: Mapping[str, Grammar], rng: np.random.Generator, *,
+                   limits: Limits = Limits()) -> Program:
+    """Ramped half-and-half under the grammar (Koza 1992): individual ``index`` of a
+    population gets a depth bound cycling through 3..max_depth and alternates the full
+    and grow methods, for a more varied first population."""
+    lowest = min(3, limits.max_depth)
+    depths = list(range(lowest, limits.max_depth + 1))
+    return generate_program(structure, grammars, rng, limits=limits, depth=depths[(index // 2) % len(depths)],
+                            full=index % 2 == 0)
+
+
+def _generate_limited(grammar: Grammar, rng: np.random.Generator, limits: Limits, depth: int | None = None,
+                      full: bool = False) -> Node:
+    depth = max(depth or limits.max_depth, grammar.min_depth(grammar.start))
+    for attempt in range(100):
+        # a full tree too big for the size bound 50 times over: grow instead
+        tree = generate(grammar, rng, max_depth=depth, full=full and attempt < 50)
         if tree.size <= limits.max_size:
             return tree
     return tree  # pragma: no cover - the probabilities of Table 2 give small trees
@@ -124,14 +153,6 @@ def _points(tree: Node) -> list[tuple[tuple[int, ...], Node]]:
     return out
 
 
-def _replace(tree: Node, path: tuple[int, ...], new: Node) -> Node:
-    if not path:
-        return new
-    children = list(tree.children)
-    children[path[0]] = _replace(children[path[0]], path[1:], new)
-    return Node(tree.op, tree.params, tuple(children), tree.symbol)
-
-
 def _fits(tree: Node, limits: Limits) -> bool:
     return tree.depth <= limits.max_depth and tree.size <= limits.max_size
 
@@ -161,8 +182,8 @@ def crossover(a: Program, b: Program, rng: np.random.Generator, *,
     path_a, sub_a = shared[int(rng.integers(len(shared)))]
     options = by_symbol[sub_a.symbol]
     path_b, sub_b = options[int(rng.integers(len(options)))]
-    tree_a = _replace(a.trees[name], path_a, sub_b)
-    tree_b = _replace(b.trees[name], path_b, sub_a)
+    tree_a = replace_at(a.trees[name], path_a, sub_b)
+    tree_b = replace_at(b.trees[name], path_b, sub_a)
     child_a = _with_tree(a, name, tree_a) if _fits(tree_a, limits) else a
     child_b = _with_tree(b, name, tree_b) if _fits(tree_b, limits) else b
     params_a, params_b = dict(child_a.params), dict(child_b.params)

@@ -21,6 +21,7 @@ names the node and parameter that is wrong.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -32,6 +33,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from imitgp.errors import ProgramError
 from imitgp.program.types import Kind, Param, Uniform
 from imitgp.vision import registry as _registry
@@ -40,11 +43,13 @@ __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "GOAL_PARAMS",
+    "OUTPUTS",
     "STRUCTURES",
     "Node",
     "Program",
     "filtered_image_node",
     "node",
+    "replace_at",
     "walk",
 ]
 
@@ -64,6 +69,8 @@ GOAL_PARAMS: dict[str, Param] = {
     "goal_gain": Uniform(0.0, 3.0, unit="(deg/s)/deg"),
 }
 GOAL_MAX_YAW = 90.0  # deg/s
+# The two command outputs, in the order of directMove's inputs.
+OUTPUTS = ("forward", "yaw")
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,12 +231,51 @@ def walk(root: Node, prefix: str) -> Iterator[tuple[str, Node]]:
             stack.append((f"{path}/{i}_{child.op}", child))
 
 
+def replace_at(tree: Node, path: tuple[int, ...], new: Node) -> Node:
+    """``tree`` with the subtree at ``path`` (child indices from the root) replaced by ``new``."""
+    if not path:
+        return new
+    children = list(tree.children)
+    children[path[0]] = replace_at(children[path[0]], path[1:], new)
+    return Node(tree.op, tree.params, tuple(children), tree.symbol)
+
+
 def filtered_image_node(detection: Node) -> Node | None:
     """The image the detection tree integrates: the input of its first window integral."""
     for _, current in walk(detection, ""):
         if current.op == "windowsIntegralCompute":
             return current.children[0]
     return None
+
+
+def _pairs(values: Mapping[str, Any], what: str, *, bounds: bool) -> dict[str, tuple[float, float]]:
+    """Checked ``{output: (a, b)}`` for scaling (slope, offset) or limits (lo < hi)."""
+    out = {}
+    for output, pair in dict(values).items():
+        if output not in OUTPUTS:
+            raise ProgramError(f"{what}: unknown output {output!r} (outputs: {', '.join(OUTPUTS)})")
+        try:
+            a, b = (float(v) for v in pair)
+        except (TypeError, ValueError):
+            raise ProgramError(f"{what}: {output} must be two numbers, got {pair!r}") from None
+        if any(isinstance(v, bool) for v in pair) or not (math.isfinite(a) and math.isfinite(b)):
+            raise ProgramError(f"{what}: {output} must be two finite numbers, got {pair!r}")
+        if bounds and not a < b:
+            raise ProgramError(f"{what}: {output} must be [lo, hi] with lo < hi, got {pair!r}")
+        out[output] = (a, b)
+    return out
+
+
+def _affine(value: Any, pair: tuple[float, float] | None) -> Any:
+    if pair is None:
+        return value
+    return np.add(np.multiply(value, pair[0]), pair[1])
+
+
+def _clip(value: Any, pair: tuple[float, float] | None) -> Any:
+    if pair is None:
+        return value
+    return np.clip(value, pair[0], pair[1])
 
 
 def _format_value(value: Any) -> str:
@@ -264,6 +310,16 @@ class Program:
         The camera the program was evolved for (``Camera.to_dict()``).
     objectives, provenance : dict
         Scores and where the program comes from (run, generation, dataset).
+    scaling : mapping of output to (slope, offset)
+        Linear scaling of the command tree's outputs (``forward``, ``yaw``; Keijzer 2003):
+        ``slope * tree + offset``, fitted by least squares on the training clips when the
+        recipe asks for it. Absent outputs are not scaled.
+    limits : mapping of output to (lo, hi)
+        The robot's command limits (cm/s, deg/s): every command is clipped to them, in
+        evaluation as on the robot. Absent outputs are not bounded.
+
+    The program's :attr:`hash` is that of its genome (structure, trees, structure
+    parameters): ``scaling`` and ``limits`` are fitted or set around it, not evolved.
     """
 
     structure: str
@@ -273,6 +329,8 @@ class Program:
     camera: Mapping[str, Any] | None = None
     objectives: Mapping[str, Any] = field(default_factory=dict)
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    scaling: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         shape = STRUCTURES.get(self.structure)
@@ -304,6 +362,20 @@ class Program:
                     raise ProgramError(f"params: {name} {problem}")
         object.__setattr__(self, "trees", MappingProxyType(dict(self.trees)))
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "scaling", MappingProxyType(_pairs(self.scaling, "scaling", bounds=False)))
+        object.__setattr__(self, "limits", MappingProxyType(_pairs(self.limits, "limits", bounds=True)))
+
+    def replace(self, **changes: Any) -> Program:
+        """A copy with some fields changed (checked like a new program)."""
+        return dataclasses.replace(self, **changes)
+
+    def scale(self, forward: Any, yaw: Any) -> tuple[Any, Any]:
+        """The command tree's outputs after :attr:`scaling` (floats or arrays alike)."""
+        return _affine(forward, self.scaling.get("forward")), _affine(yaw, self.scaling.get("yaw"))
+
+    def bound(self, forward: Any, yaw: Any) -> tuple[Any, Any]:
+        """Commands clipped to :attr:`limits` (floats or arrays alike; NaN stays NaN)."""
+        return _clip(forward, self.limits.get("forward")), _clip(yaw, self.limits.get("yaw"))
 
     @property
     def size(self) -> int:
@@ -325,10 +397,21 @@ class Program:
             yield from walk(self.trees[name], name)
 
     def pretty(self) -> str:
-        """The trees as indented text, with the structure and its parameters."""
+        """The trees as indented text, with the structure, its parameters, scaling and limits."""
         lines = [f"structure: {self.structure}" + (f"  grammar: {self.grammar}" if self.grammar else "")]
         for name, value in self.params.items():
             lines.append(f"{name}: {_format_value(value)}")
+        units = {"forward": "cm/s", "yaw": "deg/s"}
+        for output in OUTPUTS:
+            parts = []
+            if output in self.scaling:
+                slope, offset = self.scaling[output]
+                parts.append(f"{slope:.4g} x tree {'-' if offset < 0 else '+'} {abs(offset):.4g}")
+            if output in self.limits:
+                lo, hi = self.limits[output]
+                parts.append(f"bounded to [{lo:g}, {hi:g}] {units[output]}")
+            if parts:
+                lines.append(f"{output} = " + ", ".join(parts))
         for name in STRUCTURES[self.structure]:
             lines.append(f"{name}:")
             lines.extend("  " + line for line in self.trees[name].pretty().splitlines())
@@ -347,6 +430,8 @@ class Program:
             "camera": dict(self.camera) if self.camera else None,
             "params": dict(self.params),
             "trees": {name: tree.to_json() for name, tree in self.trees.items()},
+            "scaling": {k: {"slope": v[0], "offset": v[1]} for k, v in self.scaling.items()},
+            "limits": {k: list(v) for k, v in self.limits.items()},
             "objectives": dict(self.objectives),
             "provenance": dict(self.provenance),
         }
@@ -369,10 +454,21 @@ class Program:
         for name, value in params.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ProgramError(f"{where}: params: {name} must be a finite number")
+        scaling = data.get("scaling") or {}
+        if not isinstance(scaling, dict) or not all(isinstance(v, dict) for v in scaling.values()):
+            raise ProgramError(f"{where}: scaling must map outputs to {{\"slope\": a, \"offset\": b}}")
+        try:
+            scaling = {k: (v["slope"], v["offset"]) for k, v in scaling.items()}
+        except KeyError as missing:
+            raise ProgramError(f"{where}: scaling lacks {missing}") from None
+        limits = data.get("limits") or {}
+        if not isinstance(limits, dict) or not all(isinstance(v, list) and len(v) == 2 for v in limits.values()):
+            raise ProgramError(f"{where}: limits must map outputs to [lo, hi]")
         try:
             return cls(structure=str(data.get("structure")), trees=trees, params=params,
                        grammar=data.get("grammar"), camera=data.get("camera"),
-                       objectives=data.get("objectives") or {}, provenance=data.get("provenance") or {})
+                       objectives=data.get("objectives") or {}, provenance=data.get("provenance") or {},
+                       scaling=scaling, limits={k: tuple(v) for k, v in limits.items()})
         except ProgramError as error:
             raise ProgramError(f"{where}: {error}") from None
 

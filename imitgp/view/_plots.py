@@ -100,6 +100,19 @@ def _plain_log_ticks(ax: Any, *axes: str) -> None:
         axis.set_minor_formatter(FuncFormatter(minor))
 
 
+def _log_scale(ax: Any, axis: str, values: np.ndarray) -> None:
+    """A log axis; symmetric-log with a linear part near 0 when an objective reaches 0 (a
+    forward speed fitted exactly, say), which a log axis cannot show."""
+    finite = values[np.isfinite(values)]
+    setter = ax.set_xscale if axis == "x" else ax.set_yscale
+    if len(finite) and finite.min() <= 0:
+        positive = finite[finite > 0]
+        setter("symlog", linthresh=float(positive.min()) if len(positive) else 1e-3)
+        return
+    setter("log")
+    _plain_log_ticks(ax, axis)
+
+
 def _colors(plt: Any, generations: list[int], last: int) -> dict[int, Any]:
     cmap = plt.get_cmap("viridis")
     return {g: cmap(0.9 * g / last if last else 0.0) for g in generations}
@@ -115,9 +128,9 @@ def _draw_fronts(ax: Any, fronts: list, generations: list[int], colors: dict, *,
         ax.plot(front.F, front.Y, "o", color=colors[g], markersize=5, markeredgecolor="white",
                 markeredgewidth=0.5, label=f"generation {g} ({len(front)})")
         drawn = True
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    _plain_log_ticks(ax, "x", "y")
+    values = [fronts[g] for g in generations if len(fronts[g])]
+    for axis, column in (("x", "F"), ("y", "Y")):
+        _log_scale(ax, axis, np.concatenate([getattr(f, column) for f in values]) if values else np.ones(1))
     ax.grid(True, which="major", alpha=0.35)
     ax.grid(True, which="minor", alpha=0.12)
     if legend and drawn:
@@ -201,10 +214,9 @@ def objectives_figure(record: RunRecord, path: Path) -> Path:
         if np.isfinite(validation).any():
             ax.plot(gens, validation, color=VALIDATION, linewidth=2.0, linestyle="--", marker=".",
                     label="validation (front's best)")
-        positive = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in (*best.values(), validation)])
-        if len(positive):
-            ax.set_yscale("log")
-            _plain_log_ticks(ax, "y")
+        values = np.concatenate([v[np.isfinite(v)] for v in (*best.values(), validation)])
+        if (values > 0).any():
+            _log_scale(ax, "y", values)
         ax.set_xlabel("generation")
         ax.set_ylabel(f"lowest {label}")
         ax.grid(True, which="both", alpha=0.3)

@@ -12,10 +12,11 @@ What ``imitgp report RUN_DIR`` writes (docs/report.md), without any viewer:
     best F and best Y per generation: each island, all islands, and the front's best
     on the validation clips;
 ``commands.png``
-    recorded vs evolved forward (cm/s) and yaw (deg/s) on a few clips, validation
-    clips first, for ``best.json``;
+    recorded vs evolved forward (cm/s) and yaw (deg/s) on a few clips, test and
+    validation clips first, for ``best.json``;
 ``report.md``
-    the run's facts, the pictures, and the selected program's tree and objectives.
+    the run's facts, the pictures, the selected program's tree, and its scores on
+    every set beside the baselines' (constant predictor, ridge BC).
 
 Fronts per generation (a reconstruction; the history holds the individuals
 *evaluated* each generation, not the surviving populations): the front of island i
@@ -398,7 +399,7 @@ class ClipCommands:
     """Recorded and evolved commands on one clip (cm/s, deg/s), with the clip's scores."""
 
     clip: str
-    which: str  # "validation" or "train"
+    which: str  # "test", "validation", "train" or "clips"
     times_s: np.ndarray
     recorded_forward: np.ndarray
     recorded_yaw: np.ndarray
@@ -409,22 +410,8 @@ class ClipCommands:
     error: str | None
 
 
-def _dataset_path(record: RunRecord) -> Path:
-    named = (record.best.provenance.get("dataset") if record.best else None) or record.info.get("dataset")
-    if not named:
-        raise DatasetError(f"{record.path}: the run names no dataset (run.json, best.json provenance); "
-                           "use --clips 0 to leave the commands out")
-    path = Path(str(named)).expanduser()
-    if not path.is_absolute() and not path.exists() and (record.path / path).exists():
-        path = record.path / path
-    if not path.is_file():
-        raise DatasetError(f"{record.path}: its dataset {named} is not there; "
-                           "use --clips 0 to leave the commands out")
-    return path
-
-
 def commands_on_clips(record: RunRecord, clips: int = 3) -> list[ClipCommands]:
-    """Run ``best.json`` on up to ``clips`` of the run's clips, validation clips first.
+    """Run ``best.json`` on up to ``clips`` of the run's clips: test, then validation, then train.
 
     Raises
     ------
@@ -438,31 +425,26 @@ def commands_on_clips(record: RunRecord, clips: int = 3) -> list[ClipCommands]:
     if record.best is None:
         raise RecipeError(f"{record.path}: no best.json (the run has not finished); "
                           "use --clips 0 to leave the commands out")
-    from imitgp.data.reader import Dataset
-    from imitgp.evaluate import clip_context, run_batched
-    from imitgp.evaluate.executor import available_clips
-    from imitgp.evaluate.objectives import imitation_score
+    from imitgp.evaluate.fitness import ImitationFitness
+    from imitgp.evaluate.scoring import program_data
 
-    provenance = record.best.provenance
-    chosen = [(n, VALIDATION) for n in record.validation_clips] + [(n, "train") for n in record.train_clips]
-    chosen = chosen[:clips]
-    size = tuple(provenance["clip_size"]) if provenance.get("clip_size") else None
+    try:
+        data = program_data(record.path / "best.json", record.best)
+    except DatasetError as error:
+        raise DatasetError(f"{error}; use --clips 0 to leave the commands out") from None
+    order = {"test": 0, VALIDATION: 1, "train": 2, "clips": 3}
+    chosen = [(group.name, clip) for group in sorted(data.groups, key=lambda g: order.get(g.name, 9))
+              for clip in group.clips][:clips]
     out = []
-    with Dataset.open(_dataset_path(record)) as ds:
-        infos = {c.name: c for c in available_clips(ds, float(provenance.get("clip_seconds") or 0.0))}
-        if not chosen:
-            chosen = [(name, "train") for name in list(infos)[:clips]]
-        for name, which in chosen:
-            if name not in infos:
-                raise DatasetError(f"{ds.path}: no clip named {name!r} (the run's clip); "
-                                   "use --clips 0 to leave the commands out")
-            clip = ds.clip(infos[name], size=size)
-            result = run_batched(record.best, clip_context(clip))
-            score = imitation_score(name, clip.forward_cmps, clip.yaw_degps, result.forward, result.yaw)
-            out.append(ClipCommands(name, which, np.asarray(clip.times_s, np.float64),
-                                    np.asarray(clip.forward_cmps, np.float64), np.asarray(clip.yaw_degps, np.float64),
-                                    np.asarray(result.forward, np.float64), np.asarray(result.yaw, np.float64),
-                                    score.F, score.Y, result.error))
+    for which, clip in chosen:
+        fitness = ImitationFitness([clip], rotation=data.rotation)
+        result = fitness(record.best)
+        (forward, yaw), = fitness.commands(record.best)
+        F = result.clips[0].F if result.clips else float("nan")
+        Y = result.clips[0].Y if result.clips else float("nan")
+        out.append(ClipCommands(clip.name, which, np.asarray(clip.times_s, np.float64),
+                                np.asarray(clip.forward_cmps, np.float64), np.asarray(clip.yaw_degps, np.float64),
+                                np.asarray(forward, np.float64), np.asarray(yaw, np.float64), F, Y, result.error))
     return out
 
 
@@ -493,6 +475,18 @@ def _duration(seconds: float | None) -> str:
     return f"{seconds / 3600:.2f} h"
 
 
+def _names(names: list[str]) -> str:
+    return (", ".join(names[:12]) + (f" ... ({len(names) - 12} more)" if len(names) > 12 else "")) or "—"
+
+
+def _learning(learning: dict) -> str:
+    parts = [name for name in ("coefficients", "scaling") if learning.get(name)]
+    if not parts:
+        return "nothing (the paper's evaluation)"
+    folds = learning.get("folds", 0)
+    return " and ".join(parts) + (f"; training scores out of fold ({folds} folds)" if folds >= 2 else "")
+
+
 def _facts(record: RunRecord) -> list[tuple[str, str]]:
     info, recipe = record.info, record.recipe
     evolution = recipe.get("evolution", {})
@@ -505,8 +499,10 @@ def _facts(record: RunRecord) -> list[tuple[str, str]]:
         ("status", str(info.get("status", "—"))),
         ("seed", str(info.get("seed", evolution.get("seed", "—")))),
         ("dataset", f"`{info.get('dataset') or '—'}`"),
-        ("train clips", f"{len(record.train_clips)}: {', '.join(record.train_clips) or '—'}"),
-        ("validation clips", f"{len(record.validation_clips)}: {', '.join(record.validation_clips) or '—'}"),
+        ("train clips", f"{len(record.train_clips)}: {_names(record.train_clips)}"),
+        ("validation clips", f"{len(record.validation_clips)}: {_names(record.validation_clips)}"),
+        ("test clips", f"{len(info.get('test_clips') or [])}: {_names(info.get('test_clips') or [])}"),
+        ("fitted", _learning(info.get("learning") or {})),
         ("structure", (f"{structure.get('kind', '—')} (max depth {structure.get('max_depth', '—')}, "
                       f"max size {structure.get('max_size', '—')})")),
         ("islands x population", f"{len(record.islands)} x {evolution.get('population', '—')}"),
@@ -526,6 +522,36 @@ def _facts(record: RunRecord) -> list[tuple[str, str]]:
     return rows
 
 
+def _score_rows(record: RunRecord) -> list[str]:
+    """best.json beside the baselines on every set (Markdown table rows)."""
+    objectives = dict(record.best.objectives) if record.best else {}
+    baselines = record.info.get("baselines") or {}
+    learning = record.info.get("learning") or {}
+    folded = learning.get("folds", 0) >= 2 and (learning.get("coefficients") or learning.get("scaling"))
+    lines = ["| set | controller | F (cm/s) | Y (deg/s) | RMSE forward | RMSE yaw |", "|---|---|---:|---:|---:|---:|"]
+    for which in ("train", VALIDATION, "test"):
+        mine = objectives if which == "train" else objectives.get(which)
+        if not mine:
+            continue
+        rows = [("evolved" + (" (out of fold)" if which == "train" and folded else ""), mine)]
+        rows += [(name, scores) for name, scores in (baselines.get(which) or {}).items()]
+        for who, scores in rows:
+            lines.append(f"| {which} | {who} | {_number(scores.get('F'))} | {_number(scores.get('Y'))} | "
+                         f"{_number(scores.get('rmse_forward'))} | {_number(scores.get('rmse_yaw'))} |")
+    lines += ["", ("F, Y: formula (3) per clip, mean over clips; RMSE per frame, pooled. Baselines fitted on the "
+                   "training clips: `constant` (the training means) and `ridge` (ridge regression on downsampled "
+                   f"pixels{_ridge_note(baselines)}). Rotation for flow de-rotation: "
+                   f"{record.info.get('rotation', '—')}.")]
+    return lines
+
+
+def _ridge_note(baselines: dict) -> str:
+    fitted = (baselines.get("fitted") or {}).get("ridge") or {}
+    if not fitted:
+        return ""
+    return f", {fitted['pixels'][0]}x{fitted['pixels'][1]}, penalty {fitted['penalty']:g}"
+
+
 def _markdown(record: RunRecord, pictures: dict[str, Path], out: Path, commands: list[ClipCommands],
               note: str | None) -> str:
     def link(name: str) -> str:
@@ -543,12 +569,7 @@ def _markdown(record: RunRecord, pictures: dict[str, Path], out: Path, commands:
     if best is None:
         lines += ["No `best.json` yet: the run has not finished."]
     else:
-        objectives = dict(best.objectives)
-        validation = objectives.get("validation") or {}
-        lines += ["| | F (cm/s) | Y (deg/s) |", "|---|---:|---:|",
-                  f"| train clips | {_number(objectives.get('F'))} | {_number(objectives.get('Y'))} |"]
-        if validation:
-            lines.append(f"| validation clips | {_number(validation.get('F'))} | {_number(validation.get('Y'))} |")
+        lines += _score_rows(record)
         lines += ["", (f"{best.structure} structure, {best.size} nodes, depth {best.depth}, hash `{best.hash}`, "
                       f"generation {best.provenance.get('generation', '—')}."), "",
                   "```text", best.pretty(), "```"]
@@ -567,8 +588,8 @@ def _markdown(record: RunRecord, pictures: dict[str, Path], out: Path, commands:
               f"![Objectives over generations]({link('objectives')})", ""]
     lines += ["## Commands: recorded vs evolved", ""]
     if commands:
-        lines += [(f"`best.json` on {len(commands)} clip{'s' if len(commands) != 1 else ''} (validation clips "
-                  "first): recorded in black, evolved in red."), "",
+        lines += [(f"`best.json` on {len(commands)} clip{'s' if len(commands) != 1 else ''} (test, then "
+                  "validation clips first): recorded in black, evolved in red."), "",
                   "| clip | set | frames | F (cm/s) | Y (deg/s) |", "|---|---|---:|---:|---:|"]
         lines += [f"| {c.clip} | {c.which} | {len(c.times_s)} | {_number(c.F)} | {_number(c.Y)} |"
                   + (f" invalid: {c.error}" if c.error else "") for c in commands]
@@ -592,7 +613,7 @@ def write_report(run_dir: str | Path, out: str | Path | None = None, *, clips: i
     out : path-like, optional
         Where to write; created if needed.
     clips : int
-        How many clips to plot the commands of (validation clips first); 0 leaves the
+        How many clips to plot the commands of (test, then validation clips first); 0 leaves the
         commands picture out (for a run whose dataset is not at hand).
 
     Raises

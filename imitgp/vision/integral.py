@@ -4,10 +4,16 @@ R = alpha_0 + sum_i alpha_i mu_i, with mu_i = mu_Li + mu_Ri or mu_Li - mu_Ri, th
 means of the pixels of window pair i: a window on the left half and its mirror
 on the right. Coordinates are relative to the image size, so a pair applies to a
 subsampled image too. Means come from one integral image per frame.
+
+The output is linear in alpha_0 and the alpha_i (:class:`~imitgp.vision.registry.Linear`):
+the features are the mu_i, which depend on the windows' bounds and operators only,
+so fitness can fit the coefficients by least squares and cache the features.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from typing import Annotated
 
@@ -15,7 +21,9 @@ import cv2
 import numpy as np
 
 from imitgp.program.types import Kind, Uniform, Window, WindowPairs
-from imitgp.vision.registry import Image, primitive
+from imitgp.vision.registry import Image, Linear, primitive
+
+ALPHA0 = Uniform(-180.0, 180.0)
 
 
 def window_bounds(window: Window, width: int, height: int) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]]:
@@ -39,19 +47,41 @@ def _mean(table: np.ndarray, bounds: tuple[int, int, int, int]) -> float:
     return float(total) / ((x1 - x0) * (y1 - y0))
 
 
-@primitive(returns=Kind.REAL, symbol="REAL")
+def window_features(image: np.ndarray, *, windows: tuple[Window, ...], **_: object) -> np.ndarray:
+    """mu_i = mu_Li + mu_Ri or mu_Li - mu_Ri of every window pair, ``float64[n]``."""
+    height, width = image.shape[:2]
+    table = cv2.integral(image, sdepth=cv2.CV_64F)
+    out = np.empty(len(windows))
+    for i, window in enumerate(windows):
+        left, right = window_bounds(window, width, height)
+        mu_left, mu_right = _mean(table, left), _mean(table, right)
+        out[i] = mu_left + mu_right if window.sign == "+" else mu_left - mu_right
+    return out
+
+
+def _feature_key(params) -> str:
+    return json.dumps([[w.x1, w.x2, w.y1, w.y2, w.sign] for w in params["windows"]])
+
+
+def _coefficients(params) -> tuple[float, np.ndarray]:
+    return params["alpha0"], np.array([w.alpha for w in params["windows"]], np.float64)
+
+
+def _with_coefficients(params, intercept: float, coefficients) -> dict:
+    windows = tuple(dataclasses.replace(w, alpha=float(c)) for w, c in zip(params["windows"], coefficients))
+    return {**params, "alpha0": float(min(max(intercept, ALPHA0.lo), ALPHA0.hi)), "windows": windows}
+
+
+WINDOWS_LINEAR = Linear(features=window_features, feature_key=_feature_key, coefficients=_coefficients,
+                        with_coefficients=_with_coefficients)
+
+
+@primitive(returns=Kind.REAL, symbol="REAL", linear=WINDOWS_LINEAR)
 def windowsIntegralCompute(
     image: Image,
     *,
-    alpha0: Annotated[float, Uniform(-180.0, 180.0)],
+    alpha0: Annotated[float, ALPHA0],
     windows: Annotated[tuple, WindowPairs()],
 ) -> float:
     """Linear combination of mirrored window means, formula (1): alpha_0 + sum alpha_i (mu_L +- mu_R)."""
-    height, width = image.shape[:2]
-    table = cv2.integral(image, sdepth=cv2.CV_64F)
-    total = alpha0
-    for window in windows:
-        left, right = window_bounds(window, width, height)
-        mu_left, mu_right = _mean(table, left), _mean(table, right)
-        total += window.alpha * (mu_left + mu_right if window.sign == "+" else mu_left - mu_right)
-    return total
+    return float(Linear.combine(alpha0, [w.alpha for w in windows], window_features(image, windows=windows)))

@@ -4,7 +4,8 @@
 previous frame by the rotation between the two frames (``K R K^-1``, see
 :func:`imitgp.vision.flow.derotate`) before estimating the flow, so what remains is
 the translational flow that carries depth. The rotation comes from the frame
-context (odometry, else the previous command; in closed loop the simulator). The
+context (odometry, else estimated from the images, never a recorded command;
+in closed loop the simulator; see :mod:`imitgp.evaluate.context`). The
 intrinsics are rescaled to the size of the image the flow runs on, which may have
 been subsampled upstream. The algorithms themselves live in
 :mod:`imitgp.vision.flow`.

@@ -43,6 +43,7 @@ __all__ = [
     "Flow",
     "FrameContext",
     "Image",
+    "Linear",
     "Primitive",
     "Real",
     "get",
@@ -98,6 +99,49 @@ class FrameContext:
                             self.camera_k, filtered, self.size)
 
 
+@dataclass(frozen=True)
+class Linear:
+    """A primitive whose output is linear in some of its parameters, per frame:
+    ``intercept + sum_i coefficient_i * feature_i``.
+
+    Fitness fits those parameters by least squares (``imitgp.evaluate.fitting``) and the
+    batched interpreter caches the features, which do not depend on the coefficients.
+    The primitive's own function must compute :meth:`combine` of :attr:`features`, so
+    that both interpreters give the same numbers.
+
+    Attributes
+    ----------
+    features : callable
+        ``features(*inputs, **params) -> float64[n]`` for one frame.
+    feature_key : callable
+        ``feature_key(params) -> str``: what the features depend on (not the coefficients).
+    coefficients : callable
+        ``coefficients(params) -> (intercept, float64[n])``.
+    with_coefficients : callable
+        ``with_coefficients(params, intercept, coefficients) -> params`` (the intercept
+        clipped to the parameter's range).
+    """
+
+    features: Callable
+    feature_key: Callable
+    coefficients: Callable
+    with_coefficients: Callable
+
+    @staticmethod
+    def combine(intercept: Any, coefficients: Any, features: np.ndarray) -> Any:
+        """``intercept + sum_i c_i f_i``, for one frame's ``float64[n]`` or a clip's ``[T, n]``.
+
+        The same order of operations for both shapes, so per-frame and per-clip values
+        are equal to the last bit.
+        """
+        features = np.asarray(features, np.float64)
+        total = np.full(features.shape[:-1], intercept, np.float64) if features.ndim > 1 else \
+            np.float64(intercept)
+        for i, c in enumerate(coefficients):
+            total = total + np.float64(c) * features[..., i]
+        return total
+
+
 @dataclass(frozen=True, eq=False)
 class Primitive:
     """A registered primitive: its signature, parameters and implementation."""
@@ -113,6 +157,7 @@ class Primitive:
     wants_ctx: bool = False
     extension: bool = False  # beyond the paper: only in grammars that opt in
     per_frame: bool = field(default=False)
+    linear: Linear | None = None  # linear in some parameters (least-squares fitting)
 
     @property
     def summary(self) -> str:
@@ -156,7 +201,7 @@ def _param_of(annotation: Any) -> Param | None:
 
 
 def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", name: str | None = None,
-              extension: bool = False) -> Callable[[Callable], Callable]:
+              extension: bool = False, linear: Linear | None = None) -> Callable[[Callable], Callable]:
     """Register a function as a primitive (see the module docstring for the rules).
 
     Parameters
@@ -172,6 +217,8 @@ def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", n
         The name in programs and grammars (default: the function's name).
     extension : bool
         True for primitives beyond the paper (grammars opt in).
+    linear : Linear, optional
+        How the output is linear in some parameters (``map`` primitives of one input).
     """
 
     def register(fn: Callable) -> Callable:
@@ -203,12 +250,14 @@ def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", n
         primitive_name = name or fn.__name__
         if primitive_name in REGISTRY:
             raise ValueError(f"primitive {primitive_name!r} is registered twice")
+        if linear is not None and (mode != "map" or len(inputs) != 1 or returns is not Kind.REAL):
+            raise TypeError(f"{fn.__name__}: a linear primitive is a map of one input to REAL")
         per_frame = any(k in (Kind.IMAGE, Kind.FLOW) for k in inputs) or returns in (Kind.IMAGE, Kind.FLOW)
         REGISTRY[primitive_name] = Primitive(
             name=primitive_name, returns=returns, inputs=tuple(inputs),
             params=MappingProxyType(params), symbol=symbol or returns.value, mode=mode, fn=fn,
             doc=inspect.getdoc(fn) or "", wants_ctx=wants_ctx, extension=extension,
-            per_frame=per_frame and mode != "terminal",
+            per_frame=per_frame and mode != "terminal", linear=linear,
         )
         return fn
 

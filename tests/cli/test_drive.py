@@ -56,3 +56,28 @@ def test_primitives_and_show_commands():
     assert "dilation" not in {p["name"] for p in paper}
     shown = imitgp("show", REFERENCE)
     assert shown.returncode == 0 and "hornSchunck  alpha2=2" in shown.stdout and "size 8 nodes" in shown.stdout
+
+
+def test_drive_clips_commands_to_the_programs_limits(tmp_path):
+    import json
+
+    video = tmp_path / "v.avi"
+    write_video(video, frames=6, fps=10.0, size=(160, 120))
+    program = json.loads(REFERENCE.read_text())
+    # a protected division that explodes: 1 / (window mean - itself), 1 where tiny, huge elsewhere
+    window = {"op": "windowsIntegralCompute", "params": {"alpha0": 0.0, "windows": [
+        {"x1": 0.0, "x2": 0.5, "y1": 0.0, "y2": 1.0, "sign": "-", "alpha": 1.0}]},
+              "children": [{"op": "videoImage"}]}
+    explode = {"op": "divide", "children": [{"op": "scalarConstant", "params": {"value": 1e6}}, window]}
+    program["trees"]["command"]["children"][1] = explode
+    program["limits"] = {"yaw": [-45.0, 45.0], "forward": [0.0, 20.0]}
+    path = tmp_path / "wild.json"
+    path.write_text(json.dumps(program))
+    out = tmp_path / "cmd.csv"
+    result = imitgp("drive", path, "--video", video, "--commands-out", out)
+    assert result.returncode == 0, result.stderr
+    rows = list(csv.DictReader(out.open()))
+    yaw = np.degrees([float(r["yaw_radps"]) for r in rows])
+    forward = np.array([float(r["forward_mps"]) for r in rows])
+    assert np.abs(yaw).max() <= 45.0 + 1e-9 and np.isclose(np.abs(yaw).max(), 45.0)
+    np.testing.assert_allclose(forward, 0.20)  # 30 cm/s asked, 20 allowed

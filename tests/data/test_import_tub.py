@@ -266,4 +266,34 @@ def test_png_storage_reads_back_the_same_frames(tmp_path):
     import_tub(tub, tmp_path / "png.mcap", image_format="png")
     with Dataset.open(tmp_path / "raw.mcap") as raw, Dataset.open(tmp_path / "png.mcap") as png:
         assert png.image_topic == "/camera/image_raw/compressed"
-        np.testing.assert_array_equal(raw.clip("clip-000").frames, png.clip("clip-000").frames)
+        np.testing.assert_array_equal(raw.clip("seg-000").frames, png.clip("seg-000").frames)
+
+
+def test_default_clips_are_named_segments_and_their_pieces(real_tub, tmp_path):
+    records = _catalog_records(real_tub)
+    times = np.array([r["_timestamp_ms"] for r in records])
+    gap_ms = 120  # the real tub's longest pause is ~0.1 s: a 0.12 s gap splits it in a few places
+    expected_segments = 1 + int((np.diff(times) > gap_ms).sum())
+    import_tub(real_tub, tmp_path / "seg.mcap", plan=ClipPlan(gap_s=gap_ms / 1000, prefix="seg-", segments=True))
+    with Dataset.open(tmp_path / "seg.mcap") as ds:
+        assert [c.name for c in ds.clips] == [f"seg-{k:03d}" for k in range(expected_segments)]
+    import_tub(real_tub, tmp_path / "pieces.mcap",
+               plan=ClipPlan(seconds=2.5, gap_s=gap_ms / 1000, prefix="seg-", segments=True))
+    with Dataset.open(tmp_path / "pieces.mcap") as ds:
+        names = [c.name for c in ds.clips]
+        assert all(n.split("/")[0] in {f"seg-{k:03d}" for k in range(expected_segments)} for n in names)
+        assert names[0] == "seg-000/000" and len(names) == len(set(names))
+        # numbering restarts in every segment
+        assert sorted({n.split("/")[1] for n in names})[0] == "000"
+
+
+def test_the_command_mapping_is_stored_and_shown(tmp_path):
+    tub = _make_tub(tmp_path / "tub", [0, 50, 100])
+    import_tub(tub, tmp_path / "t.mcap", max_yaw_deg=60.0, invert_angle=True)
+    with Dataset.open(tmp_path / "t.mcap") as ds:
+        assert ds.mapping["importer"] == "donkeycar-tub"
+        assert ds.mapping["max_yaw_deg"] == 60.0 and ds.mapping["invert_angle"] is True
+        assert ds.mapping["yaw_radps"].startswith("+user/angle")
+        from imitgp.data.info import describe
+
+        assert describe(ds)["mapping"] == ds.mapping

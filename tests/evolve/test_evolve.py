@@ -14,6 +14,7 @@ import pytest
 
 from imitgp.data import Dataset
 from imitgp.evaluate.fitness import ImitationFitness
+from imitgp.evaluate.fitting import FitOptions
 from imitgp.evolve.run import evolve
 from imitgp.program.tree import Program
 from tests.evolve.conftest import write_recipe
@@ -41,8 +42,14 @@ def test_evolution_learns_a_brightness_balance(tmp_path, balance_dataset):
     assert held_out.valid
     # a constant is far from the balance; evolution finds the left/right window contrast
     assert held_out.Y < 0.3 * baseline, (held_out.Y, baseline, best.pretty())
-    assert best.objectives["Y"] == pytest.approx(
-        ImitationFitness([Dataset.open(balance_dataset).clip(n) for n in info["train_clips"]])(best).Y)
+    # the training Y is out of fold: refitting best.json the same way gives it again
+    with Dataset.open(balance_dataset) as ds:
+        train = [ds.clip(n) for n in info["train_clips"]]
+    options = FitOptions(coefficients=True, scaling=True, folds=info["learning"]["folds"])
+    refit = ImitationFitness(train, fit=options, limits=best.limits)(best, fit=True)
+    assert best.objectives["Y"] == pytest.approx(refit.Y, rel=1e-6)
+    # in-sample it does at least as well as out of fold
+    assert ImitationFitness(train)(best).Y <= best.objectives["Y"] * (1 + 1e-9)
 
 
 def test_run_directory_holds_what_the_design_says(tmp_path, balance_dataset):
@@ -141,10 +148,14 @@ def test_cli_evolve_and_eval_on_a_tiny_recipe(tmp_path, balance_dataset):
                             capture_output=True, text=True, timeout=120)
     assert scored.returncode == 0, scored.stderr
     result = json.loads(scored.stdout)
-    assert len(result["clips"]) == 8 and np.isfinite(result["Y"])
-    table = subprocess.run([sys.executable, "-m", "imitgp", "eval", tmp_path / "r" / "best.json", "--clips", "b0,b1"],
-                           capture_output=True, text=True, timeout=120)
-    assert table.returncode == 0 and "mean" in table.stdout and "b1" in table.stdout
+    assert set(result["sets"]) == {"train", "validation"} and result["rotation"] == "visual"
+    assert sum(len(s["clips"]) for s in result["sets"].values()) == 8
+    assert np.isfinite(result["sets"]["validation"]["Y"])
+    assert set(result["sets"]["validation"]["baselines"]) == {"constant", "ridge"}
+    table = subprocess.run([sys.executable, "-m", "imitgp", "eval", tmp_path / "r" / "best.json", "--clips", "b0,b1",
+                            "--per-clip"], capture_output=True, text=True, timeout=120)
+    assert table.returncode == 0, table.stderr
+    assert "b1" in table.stdout and "evolved" in table.stdout and "ridge" in table.stdout
     again = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r"],
                            capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "not empty" in again.stderr
@@ -182,3 +193,43 @@ def test_ray_executor_gives_the_same_front(tmp_path, balance_dataset):
                                  name="r.toml"), out=tmp_path / "r")
     front = lambda run: [p["provenance"]["hash"] for p in json.loads((run / "front.json").read_text())["programs"]]
     assert front(serial) == front(on_ray)
+
+
+def test_a_recipe_with_pieces_and_a_test_set_scores_the_test_once(tmp_path, balance_dataset):
+    # the balance clips b0..b7 last 1 s; cut into 0.5 s pieces, with b7 held out for the test
+    recipe = write_recipe(tmp_path, balance_dataset, generations=2)
+    recipe.write_text(recipe.read_text().replace("validation = 0.25", 'clip_seconds = 0.5\ntest_clips = ["b7"]\n'
+                                                 'validation_clips = ["b6/*"]'))
+    run = evolve(recipe, out=tmp_path / "run")
+    info = json.loads((run / "run.json").read_text())
+    assert info["test_clips"] == ["b7/000", "b7/001"] and info["validation_clips"] == ["b6/000", "b6/001"]
+    assert len(info["train_clips"]) == 12 and all("/" in name for name in info["train_clips"])
+    assert info["rotation"] == "visual" and info["learning"] == {"coefficients": True, "scaling": True, "folds": 8}
+    assert info["populations"]["at_most_evaluations"] == 2 * 16 * 3
+    assert set(info["baselines"]) == {"fitted", "train", "validation", "test"}
+    best = Program.load(run / "best.json")
+    test = best.objectives["test"]
+    assert info["best"]["test"] == test and test["Y"] < info["baselines"]["test"]["constant"]["Y"]
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    assert "test" not in set(history["set"])  # scored once, at the end, by best.json only
+    # eval reads the recorded sets back and gives the same test score
+    with Dataset.open(balance_dataset) as ds:
+        pieces = [c for c in ds.cut(seconds=0.5) if c.name.startswith("b7/")]
+        clips = [ds.clip(c) for c in pieces]
+    assert ImitationFitness(clips)(best).Y == pytest.approx(test["Y"])
+    assert best.limits == {"forward": (-100.0, 100.0), "yaw": (-180.0, 180.0)}
+
+
+def test_cli_set_overrides_recipe_values_and_is_checked(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=5)
+    done = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r",
+                           "--set", "evolution.generations=1", "--set", "learning.folds=0",
+                           "--set", "limits.yaw=[-20.0, 20.0]"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    stored = (tmp_path / "r" / "recipe.toml").read_text()
+    assert "generations = 1" in stored and "folds = 0" in stored and "yaw = [-20.0, 20.0]" in stored
+    for line in ("constant", "ridge", "validation", "evolved"):
+        assert line in done.stderr  # the summary: best.json beside the baselines
+    bad = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "s",
+                          "--set", "learning.fold=0"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "did you mean folds" in bad.stderr and len(bad.stderr.splitlines()) == 1

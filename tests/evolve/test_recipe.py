@@ -19,12 +19,25 @@ def test_shipped_recipes_load(name):
     assert recipe.total_generations > 0
 
 
+def test_donkeycar_recipe_loads_once_its_dataset_is_recorded(tmp_path):
+    text = (RECIPES / "donkeycar.toml").read_text().replace("../datasets/donkey-tub.mcap", str(tmp_path / "t.mcap"))
+    text = text.replace('"grammars/command.toml"', f'"{RECIPES / "grammars" / "command.toml"}"')
+    (tmp_path / "t.mcap").write_bytes(b"x")
+    (tmp_path / "donkeycar.toml").write_text(text)
+    recipe = load_recipe(tmp_path / "donkeycar.toml")
+    assert recipe.dataset.test_clips == ["39:"] and recipe.dataset.clip_seconds == 2.5
+    assert recipe.limits_dict == {"forward": (0.0, 100.0), "yaw": (-90.0, 90.0)}
+    assert recipe.learning.coefficients and recipe.learning.scaling and recipe.learning.folds == 8
+
+
 def test_paper_recipe_is_the_papers_scale():
     recipe = load_recipe(RECIPES / "corridor-paper.toml")
     assert (recipe.evolution.islands, recipe.evolution.population, recipe.total_generations) == (4, 100, 100)
     assert (recipe.evolution.migration_interval, recipe.evolution.migrants) == (10, 5)
     assert recipe.evolution.crossover == 0.8 and recipe.evolution.mutation == 0.01
     assert recipe.evolution.parameter_mutation == 0.0
+    # the paper fits nothing: formula (3) on the program as evolved
+    assert not (recipe.learning.coefficients or recipe.learning.scaling)
 
 
 def _recipe(tmp_path, text: str) -> Path:
@@ -43,6 +56,11 @@ def _recipe(tmp_path, text: str) -> Path:
     ("[[phases]]\nevaluation = 'goal'\n", r"only imitation is available"),
     ("[structure]\nseeds = ['nope.json']\n", r"\[structure\] seeds: .*nope.json does not exist"),
     ("[evolution]\ncrossover = 1.5\n", r"are probabilities"),
+    ("[limits]\nyaw = [90.0, -90.0]\n", r"\[limits\] yaw must be \[lo, hi\] with lo < hi"),
+    ("[limits]\nforward = [1.0]\n", r"\[limits\] forward must be \[lo, hi\]"),
+    ("[learning]\nfold = 3\n", r"\[learning\] fold is not a key; did you mean folds\?"),
+    ("rotation = 'command'\n", r"rotation must be one of auto, odometry, visual, none"),
+    ("validation = 0.2\nvalidation_clips = ['a']\n", r"not both"),
 ])
 def test_recipe_mistakes_are_one_line_naming_the_key(tmp_path, text, message):
     with pytest.raises(RecipeError, match=message):
@@ -93,3 +111,10 @@ def test_seed_of_another_structure_is_refused(tmp_path):
 def test_early_stopping_needs_validation_clips(tmp_path):
     with pytest.raises(RecipeError, match="early_stopping needs validation clips"):
         load_recipe(_recipe(tmp_path, "[objectives]\nearly_stopping = 3\n"))
+
+
+def test_docs_list_every_recipe_key_with_its_default():
+    from imitgp.evolve.recipe import schema_markdown
+
+    docs = (RECIPES.parent / "docs" / "evolution.md").read_text()
+    assert schema_markdown() in docs, "docs/evolution.md's key tables are stale: paste schema_markdown()"

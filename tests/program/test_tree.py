@@ -114,3 +114,32 @@ def test_restricted_structure_checks_its_parts():
     with pytest.raises(ProgramError, match="needs the restricted structure"):
         Program("command", {"command": command})
     assert isinstance(detection, Node) and program.size == detection.size + command.size
+
+
+def test_scaling_and_limits_round_trip_print_and_leave_the_hash_alone(tmp_path):
+    plain = reference_like()
+    fitted = plain.replace(scaling={"yaw": (0.5, -2.0)}, limits={"yaw": (-90.0, 90.0), "forward": (0.0, 60.0)})
+    assert fitted.hash == plain.hash  # the genome is the same: scaling and limits are set around it
+    again = Program.load(fitted.save(tmp_path / "p.json"))
+    assert again.scaling == {"yaw": (0.5, -2.0)} and again.limits["forward"] == (0.0, 60.0)
+    text = again.pretty()
+    assert "yaw = 0.5 x tree - 2, bounded to [-90, 90] deg/s" in text
+    assert "forward = bounded to [0, 60] cm/s" in text
+    assert again.scale(10.0, 10.0) == (10.0, 3.0)
+    assert again.bound(np.array([-5.0, 70.0]), 200.0)[0].tolist() == [0.0, 60.0]
+    assert again.bound(1.0, 200.0)[1] == 90.0
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("scaling", {"spin": {"slope": 1, "offset": 0}}, "unknown output 'spin'"),
+    ("scaling", {"yaw": {"slope": 1}}, "scaling lacks 'offset'"),
+    ("scaling", {"yaw": {"slope": "x", "offset": 0}}, "must be two numbers"),
+    ("limits", {"yaw": [5, -5]}, "lo < hi"),
+    ("limits", {"yaw": [0, float("inf")]}, "finite"),
+    ("limits", {"yaw": 3}, r"\[lo, hi\]"),
+])
+def test_bad_scaling_or_limits_are_named(field, value, message):
+    data = reference_like().to_json()
+    data[field] = value
+    with pytest.raises(ProgramError, match=message):
+        Program.from_json(data)

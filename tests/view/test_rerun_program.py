@@ -258,8 +258,8 @@ def call_inspect(program, **options):
     from imitgp.cli.inspect import inspect
 
     defaults = {"dataset": None, "clip": None, "all_clips": False, "spawn": False, "save": None, "serve": False,
-                "clip_seconds": 0.0, "web_port": 9090, "grpc_port": 9876, "jpeg_quality": 85, "resize": True,
-                "as_json": False}
+                "clip_seconds": None, "web_port": 9090, "grpc_port": 9876, "jpeg_quality": 85, "resize": True,
+                "as_json": False, "rotation": "auto"}
     inspect(program, **(defaults | options))
 
 
@@ -305,7 +305,7 @@ def test_inspect_finds_the_pieces_a_program_was_evolved_on(dataset, capsys):
 def test_inspect_mistakes_are_one_line_errors(dataset, tmp_path):
     with pytest.raises(DatasetError, match="names no dataset.*--dataset"):
         call_inspect(REFERENCE)
-    with pytest.raises(DatasetError, match="no clip named 'zz'"):
+    with pytest.raises(DatasetError, match="clip 'zz' matches no clip"):
         call_inspect(REFERENCE, dataset=dataset, clip="zz")
     with pytest.raises(ImitgpError, match="--clip NAME or --all"):
         call_inspect(REFERENCE, dataset=dataset, clip="c0", all_clips=True)

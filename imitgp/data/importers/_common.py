@@ -53,12 +53,17 @@ class ClipPlan:
         A pause between consecutive frames longer than this starts a new segment.
     prefix : str
         Clip names are ``<prefix>000``, ``<prefix>001``...
+    segments : bool
+        Name clips after the continuous segment they belong to: a segment is
+        ``<prefix>000``, and its pieces (with ``seconds``) ``<prefix>000/000``,
+        ``<prefix>000/001``..., so a recipe can hold out whole segments (``seg-002/*``).
     """
 
     seconds: float | None = None
     ranges: Sequence[tuple[float, float]] | None = None
     gap_s: float | None = None
     prefix: str = "clip-"
+    segments: bool = False
 
 
 @dataclass(frozen=True)
@@ -129,6 +134,7 @@ def plan_clips(times: np.ndarray, plan: ClipPlan, *, commanded_from: int | None 
         return []
     period = int(np.median(np.diff(times))) if len(times) > 1 else 100_000_000
     clips: list[tuple[int, int]] = []
+    names: list[str] = []
     if plan.ranges is not None:
         t0 = first_frame
         for start_s, end_s in plan.ranges:
@@ -141,14 +147,19 @@ def plan_clips(times: np.ndarray, plan: ClipPlan, *, commanded_from: int | None 
                                         f"recording lasts {(int(times[-1]) - t0) / 1e9:.2f} s)")
             clips.append((start, end))
     else:
-        for i, j in _segments(times, plan.gap_s):
+        for segment, (i, j) in enumerate(_segments(times, plan.gap_s)):
             start, end = int(times[i]), int(times[j - 1]) + period
             if plan.seconds is None:
                 clips.append((start, end))
+                names.append(f"{plan.prefix}{segment:03d}")
                 continue
             step = int(round(plan.seconds * 1e9))
-            clips.extend((start + k * step, start + (k + 1) * step) for k in range((end - start) // step))
-    return [(f"{plan.prefix}{k:03d}", s, e) for k, (s, e) in enumerate(clips)]
+            pieces = [(start + k * step, start + (k + 1) * step) for k in range((end - start) // step)]
+            clips.extend(pieces)
+            names.extend(f"{plan.prefix}{segment:03d}/{k:03d}" for k in range(len(pieces)))
+    if not plan.segments or plan.ranges is not None:
+        names = [f"{plan.prefix}{k:03d}" for k in range(len(clips))]
+    return [(name, s, e) for name, (s, e) in zip(names, clips)]
 
 
 def check_coverage(source: str, frame_times: np.ndarray, command_times: np.ndarray) -> None:
@@ -176,6 +187,7 @@ def write_dataset(
     image_format: str = "raw",
     progress: Progress | None = None,
     check_commands: str | None = None,
+    mapping: dict | None = None,
 ) -> ImportSummary:
     """Write frames and commands in time order, then the planned clips.
 
@@ -187,6 +199,9 @@ def write_dataset(
         In any order.
     check_commands : str, optional
         When given (the source's name), refuse commands that do not cover the frames.
+    mapping : dict, optional
+        How the source's controls became velocity commands, stored in the dataset
+        (``datasets info`` shows it).
     progress : callable, optional
         Called with the number of frames written so far.
     """
@@ -197,7 +212,7 @@ def write_dataset(
     if Path(output).is_dir():
         raise ImportSourceError(f"{output}: is a directory; give a file name ending in .mcap")
     try:
-        writer = DatasetWriter(output, camera=camera, source=source, image_format=image_format)
+        writer = DatasetWriter(output, camera=camera, source=source, image_format=image_format, mapping=mapping)
     except OSError as error:
         raise ImportSourceError(f"{output}: cannot be written ({error.strerror})") from None
     try:

@@ -46,7 +46,7 @@ _THROTTLE = "user/throttle"
 _TIMESTAMP = "_timestamp_ms"
 _INDEX = "_index"
 _DEFAULT_IMAGE_KEY = "cam/image_array"
-_SPLIT_AT_PAUSES = ClipPlan(gap_s=0.5)  # frozen: safe as a shared default
+_SPLIT_AT_PAUSES = ClipPlan(gap_s=0.5, prefix="seg-", segments=True)  # frozen: a safe shared default
 
 
 @dataclass(frozen=True)
@@ -258,7 +258,8 @@ def import_tub(
         Donkeycar's stock wide-angle camera seen as a pinhole; set it for your lens.
     plan : ClipPlan
         How frames are cut into clips. Default: a pause longer than 0.5 s between
-        records (a stop, or a new session) starts a new clip.
+        records (a stop, or a new session) starts a new segment; segments are named
+        ``seg-000``, ``seg-001``... and, cut into pieces, ``seg-000/000``...
     image_format : {'raw', 'png'}
         How frames are stored: ``raw`` mono8 Image messages (default, fast to read)
         or ``png`` CompressedImage messages (a little smaller, slower to read).
@@ -286,7 +287,9 @@ def import_tub(
     Donkeycar's steering is ``-1`` full left, ``+1`` full right (its PWM steering
     maps -1 to the left pulse); ROS yaw is positive to the left, hence the minus
     sign (``invert_angle`` drops it). A fixed yaw rate per unit of steering is a
-    simplification: a car's real yaw rate also grows with speed. The commands
+    simplification: a car's real yaw rate also grows with speed. The mapping is
+    stored in the dataset (``datasets info`` shows it), so a yaw in deg/s can be
+    read back as ``user/angle``. The commands
     are the user's (``user/*``) whatever ``user/mode`` says. Records listed in
     the manifest's ``deleted_indexes`` are skipped. Images are streamed, one in
     memory at a time.
@@ -313,6 +316,10 @@ def import_tub(
     if size is not None:
         size = (int(size[0]), int(size[1]))
         camera = camera.resized(*size)
+    mapping = {"importer": "donkeycar-tub", "max_yaw_deg": float(max_yaw_deg),
+               "max_forward_mps": float(max_forward_mps), "invert_angle": bool(invert_angle),
+               "yaw_radps": f"{'+' if invert_angle else '-'}user/angle * radians(max_yaw_deg)",
+               "forward_mps": "user/throttle * max_forward_mps"}
     return write_dataset(
         output,
         camera=camera,
@@ -322,4 +329,5 @@ def import_tub(
         plan=plan,
         image_format=image_format,
         progress=progress,
+        mapping=mapping,
     )
