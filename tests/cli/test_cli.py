@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -176,3 +177,33 @@ def test_record_real_ros1_bags_through_the_cli(tmp_path):
     assert info["commands"] is None
     turtles = shared_data("ros1", "turtlesim_teleop.bag")
     assert_user_error(imitgp("record", "--from-bag", turtles, "-o", tmp_path / "t.mcap"), "turtlesim_teleop.bag")
+
+
+def test_the_donkeycar_workflow_on_the_real_tub(tmp_path):
+    """README "Your own robot", end to end on the shared tub with a tiny budget."""
+    from tests.conftest import shared_data
+
+    tub = shared_data("donkey_tub")
+    dataset = tmp_path / "donkey-tub.mcap"
+    assert imitgp("record", "--from-tub", tub, "-o", dataset).returncode == 0
+    shown = imitgp("datasets", "info", dataset)
+    assert "seg-000" in shown.stdout and "max_yaw_deg 90.0" in shown.stdout
+    recipe = (Path(__file__).resolve().parents[2] / "recipes" / "donkeycar.toml").read_text()
+    grammar = Path(__file__).resolve().parents[2] / "recipes" / "grammars" / "command.toml"
+    recipe = recipe.replace('"../datasets/donkey-tub.mcap"', f'"{dataset}"').replace(
+        '"grammars/command.toml"', f'"{grammar}"')
+    (tmp_path / "donkeycar.toml").write_text(recipe)
+    run = tmp_path / "run"
+    done = imitgp("evolve", tmp_path / "donkeycar.toml", "--out", run, "--set", "evolution.islands=1",
+                  "--set", "evolution.population=6", "--set", "evolution.generations=1")
+    assert done.returncode == 0, done.stderr
+    assert "test" in done.stderr and "ridge" in done.stderr
+    info = json.loads((run / "run.json").read_text())
+    assert info["rotation"] == "visual" and info["test_clips"][0].startswith("seg-000/")
+    scored = imitgp("eval", run / "best.json", "--live", "--json")
+    assert scored.returncode == 0, scored.stderr
+    result = json.loads(scored.stdout)
+    assert result["interpreter"] == "streaming" and result["faults"] == 0
+    best = json.loads((run / "best.json").read_text())
+    assert result["sets"]["test"]["Y"] == pytest.approx(best["objectives"]["test"]["Y"], rel=1e-6)
+    assert abs(np.asarray(best["limits"]["yaw"])).max() == 90.0
