@@ -29,19 +29,24 @@ def progress_bar(description: str, total: int | None = None) -> Iterator[Callabl
         yield update
 
 
+HEADERS = {"F": "F (cm/s)", "Y": "Y (deg/s)", "rmse_forward": "RMSE fwd", "rmse_yaw": "RMSE yaw", "time": "time (s)", "d_min": "d_min (m)",
+           "G": "G (s)", "C": "C (s)", "reached": "reached", "size": "nodes"}
+
+
 def _cell(value) -> str:
     import math
 
     return "-" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.2f}"
 
 
-def score_table(rows: list[tuple[str, str, dict]]) -> str:
-    """Rows of (set, who, scores with F, Y, rmse_forward, rmse_yaw) as an aligned table."""
-    lines = [f"{'set':<11} {'':<9} {'F (cm/s)':>9} {'Y (deg/s)':>10} {'RMSE fwd':>9} {'RMSE yaw':>9}"]
+def score_table(rows: list[tuple[str, str, dict]], columns: tuple[str, ...] = ("F", "Y", "rmse_forward", "rmse_yaw"),
+                first: str = "set") -> str:
+    """Rows of (set, who, scores by name) as an aligned table of ``columns``."""
+    widths = [max(len(HEADERS.get(c, c)), 8) for c in columns]
+    lines = [f"{first:<11} {'':<9} " + " ".join(f"{HEADERS.get(c, c):>{w}}" for c, w in zip(columns, widths))]
     previous = None
     for which, who, scores in rows:
-        lines.append(f"{which if which != previous else '':<11} {who:<9} {_cell(scores.get('F')):>9} "
-                     f"{_cell(scores.get('Y')):>10} {_cell(scores.get('rmse_forward')):>9} "
-                     f"{_cell(scores.get('rmse_yaw')):>9}")
+        cells = " ".join(f"{_cell(scores.get(c)):>{w}}" for c, w in zip(columns, widths))
+        lines.append(f"{which if which != previous else '':<11} {who:<9} {cells}")
         previous = which
     return "\n".join(lines)

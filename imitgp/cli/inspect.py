@@ -26,7 +26,7 @@ def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, 
     """A run directory: the Rerun run view, or (no viewer) its best program and front."""
     import json
 
-    from imitgp.evolve.run import load_front
+    from imitgp.evolve.rundir import load_front
     from imitgp.program.tree import Program
 
     if serve:
@@ -47,10 +47,13 @@ def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, 
         return
     print(f"run {run_dir}: front of {len(front)} programs")
     for p in front:
-        o = p.objectives
-        print(f"  F {o['F']:9.2f}  Y {o['Y']:9.2f}  size {o['size']:3d}  {p.hash}")
+        values = "  ".join(f"{k} {v:9.2f}" for k, v in p.objectives.items() if isinstance(v, (int, float))
+                           and k != "size")
+        print(f"  {values}  size {p.objectives.get('size', p.size):3d}  {p.hash}")
     if best is not None:
-        print(f"best.json (F {best.objectives['F']:.2f}, Y {best.objectives['Y']:.2f}):")
+        values = ", ".join(f"{k} {v:.2f}" for k, v in best.objectives.items() if isinstance(v, (int, float))
+                           and k != "size")
+        print(f"best.json ({values}):")
         print(best.pretty())
 
 

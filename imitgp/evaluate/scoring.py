@@ -33,8 +33,9 @@ from imitgp.data.reader import Clip, Dataset
 from imitgp.data.select import choose_clips, matching_clips
 from imitgp.errors import DatasetError
 from imitgp.evaluate.context import clip_context
-from imitgp.evaluate.fitness import Evaluation, ImitationFitness
-from imitgp.evaluate.objectives import ClipScore, imitation_score, mean_scores
+from imitgp.evaluate.evaluation import Score
+from imitgp.evaluate.imitation import Imitation, score_of
+from imitgp.evaluate.objectives import ClipScore, imitation_score
 from imitgp.program.tree import Program
 
 __all__ = ["ClipGroup", "ProgramData", "baselines_for", "dataset_of", "program_data", "score", "score_live"]
@@ -144,12 +145,12 @@ def program_data(program_path: str | os.PathLike, program: Program, *, dataset: 
     return ProgramData(path, groups, size, rotation, recorded)
 
 
-def score(program: Program, clips: Sequence[Clip], *, rotation: str = "auto") -> Evaluation:
+def score(program: Program, clips: Sequence[Clip], *, rotation: str = "auto") -> Score:
     """The batched score of ``program`` as it is (nothing fitted) on ``clips``."""
-    return ImitationFitness(clips, rotation=rotation)(program)
+    return Imitation(clips, rotation=rotation)(program)
 
 
-def score_live(program: Program, clips: Sequence[Clip], *, rotation: str = "auto") -> tuple[Evaluation, int]:
+def score_live(program: Program, clips: Sequence[Clip], *, rotation: str = "auto") -> tuple[Score, int]:
     """The streaming controller's score, stepping through every frame with its own state.
 
     Rotation: odometry passed in where the source is odometry; else the controller
@@ -173,9 +174,7 @@ def score_live(program: Program, clips: Sequence[Clip], *, rotation: str = "auto
             commands[t] = controller.step(clip.frames[t], float(ctx.dt[t]), given, target)
         faults += controller.faults
         scores.append(imitation_score(clip.name, clip.forward_cmps, clip.yaw_degps, commands[:, 0], commands[:, 1]))
-    means = mean_scores(scores)
-    return Evaluation(means["F"], means["Y"], means["rmse_forward"], means["rmse_yaw"], program.size, 0.0,
-                      scores), faults
+    return score_of(scores, size=program.size), faults
 
 
 def baselines_for(program_path: str | os.PathLike, program: Program,

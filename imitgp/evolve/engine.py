@@ -67,18 +67,27 @@ class Island:
 
 @dataclass
 class EvolutionState:
-    """Everything the evolution carries from one generation to the next."""
+    """Everything the evolution carries from one generation to the next.
+
+    The archive holds the current phase's objectives (a phase scores programs by
+    other objectives: it starts its own archive); ``evaluations`` counts them all.
+    """
 
     generation: int
     islands: list[Island]
     archive: dict[str, list[float]] = field(default_factory=dict)  # program hash -> objectives
     best_validation: float = float("inf")
     stale: int = 0  # generations without a better validation score
+    phase: int = 0
+    evaluations: int = 0
 
 
-def objective_vector(F: float, Y: float, size: int, config: EvolutionConfig) -> list[float]:
-    """The minimised objectives of an evaluation (NaN for a failed one)."""
-    return [F, Y, float(size)] if config.size_objective else [F, Y]
+def objective_vector(objectives: Mapping[str, float], names: Sequence[str], size: int,
+                     config: EvolutionConfig) -> list[float]:
+    """The minimised objectives of a score, in ``names``' order (NaN for a failed one), and the
+    size when it is an objective."""
+    values = [float(objectives[name]) for name in names]
+    return values + [float(size)] if config.size_objective else values
 
 
 def _rng(config: EvolutionConfig, generation: int, island: int) -> np.random.Generator:

@@ -16,52 +16,26 @@ import json
 import math
 import os
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 from imitgp.errors import RecipeError
+from imitgp.evaluate.evaluation import KINDS, Key, list_of, spec_class
 
 __all__ = ["SCHEMA", "Recipe", "load_recipe", "parse_override", "schema_markdown", "to_toml"]
 
 _INT, _FLOAT, _STR, _BOOL = int, float, str, bool
 
 
-@dataclass(frozen=True)
-class Key:
-    kind: Any  # a type, or ("list", type)
-    default: Any
-    doc: str
-    choices: tuple = ()
-    minimum: float | None = None
-
-
 def _list(of: type) -> tuple:
-    return ("list", of)
+    return list_of(of)
 
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "": {
         "name": Key(_STR, "", "Name of the experiment (default: the file name)."),
         "description": Key(_STR, "", "What the experiment is for."),
-    },
-    "dataset": {
-        "path": Key(_STR, "", "The dataset file (.mcap), relative to the recipe."),
-        "clips": Key(_list(str), [], "Stored clips to use, by name or glob (empty: all)."),
-        "clip_seconds": Key(_FLOAT, 0.0, "Cut the chosen clips into pieces of this length, s (0: as stored).",
-                            minimum=0.0),
-        "test_clips": Key(_list(str), [], "Clips (or pieces) kept for the final test, scored once at the "
-                                          "end: names, globs (seg-002/*) or time ranges \"START:END\" in s."),
-        "validation": Key(_FLOAT, 0.0, "Fraction of the remaining clips held out for validation (evenly "
-                                       "spread).", minimum=0.0),
-        "validation_clips": Key(_list(str), [], "Explicit validation clips (names, globs or time ranges; "
-                                                "instead of a fraction)."),
-        "size": Key(_list(int), [], "Resize frames to [width, height] (empty: as stored)."),
-        "rotation": Key(_STR, "auto", "Rotation that optical flow is de-rotated by: odometry, visual (from "
-                                      "the images), none, or auto (odometry when recorded, else visual). "
-                                      "Never the recorded commands.",
-                        choices=("auto", "odometry", "visual", "none")),
     },
     "structure": {
         "kind": Key(_STR, "command", "Controller structure.", choices=("command", "free", "restricted")),
@@ -113,8 +87,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "objectives": {
         "size": Key(_BOOL, False, "Add program size as a third objective (against bloat)."),
-        "select": Key(_STR, "Y", "best.json: the front's lowest Y, lowest F, or lowest F + Y.",
-                      choices=("Y", "F", "sum")),
+        "select": Key(_STR, "", "best.json: the front member with the lowest of this objective of the last "
+                                "phase (Y, F; G, C) or of their sum (sum); default: the evaluation's own "
+                                "(imitation Y, goal reaching G)."),
         "early_stopping": Key(_INT, 0, "Stop when the front's best validation score has not improved "
                                        "for this many generations (0: never).", minimum=0),
     },
@@ -128,9 +103,21 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 PHASE_KEYS: dict[str, Key] = {
-    "evaluation": Key(_STR, "imitation", "Evaluation of the phase.", choices=("imitation",)),
+    "evaluation": Key(_STR, "imitation", "Evaluation of the phase: imitation (of the [dataset]) or goal "
+                                         "(reaching vs contact in the [goal] world).", choices=tuple(KINDS)),
     "generations": Key(_INT, 0, "Generations of the phase.", minimum=0),
 }
+"""Every ``[[phases]]`` table; it may also set any key of its evaluation's table
+(``[dataset]`` for imitation, ``[goal]`` for goal reaching), for that phase only."""
+
+
+def _evaluation_tables() -> dict[str, dict[str, Key]]:
+    """Each evaluation's recipe table (``dataset``, ``goal``) with its keys."""
+    return {spec_class(kind).table: dict(spec_class(kind).TABLE) for kind in KINDS}
+
+
+# The evaluation tables come first, as recipes are read (and as docs list them).
+SCHEMA = {"": SCHEMA[""], **_evaluation_tables(), **{k: v for k, v in SCHEMA.items() if k}}
 
 
 def _type_name(kind: Any) -> str:
@@ -179,7 +166,8 @@ class Recipe:
     data : dict
         Every table with every key (defaults filled in), as written to the run.
     phases : list of SimpleNamespace
-        Each with ``evaluation`` and ``generations``.
+        Each with ``evaluation``, ``generations`` and ``table`` (its evaluation's table
+        with the phase's own values over it).
     """
 
     def __init__(self, path: Path, data: dict[str, Any]) -> None:
@@ -190,7 +178,10 @@ class Recipe:
                 setattr(self, section, SimpleNamespace(**data[section]))
         self.name: str = data["name"]
         self.description: str = data["description"]
-        self.phases = [SimpleNamespace(**p) for p in data["phases"]]
+        self.phases = [SimpleNamespace(evaluation=p["evaluation"], generations=p["generations"],
+                                       table={**data[spec_class(p["evaluation"]).table],
+                                              **{k: v for k, v in p.items() if k not in PHASE_KEYS}})
+                       for p in data["phases"]]
 
     @property
     def limits_dict(self) -> dict[str, tuple[float, float]]:
@@ -275,6 +266,7 @@ def load_recipe(path: str | os.PathLike, overrides: dict[str, dict[str, Any]] | 
 
 
 def _phases(raw: Any, where: str, generations: int) -> list[dict]:
+    """The phases: the keys of PHASE_KEYS filled in, and the evaluation-table keys each one sets."""
     if raw is None:
         return [{"evaluation": "imitation", "generations": generations}]
     if not isinstance(raw, list) or not raw or not all(isinstance(p, dict) for p in raw):
@@ -282,32 +274,27 @@ def _phases(raw: Any, where: str, generations: int) -> list[dict]:
     phases = []
     for i, phase in enumerate(raw):
         here = f"{where} [[phases]] {i + 1}"
+        kind = _check_value(here, "evaluation", PHASE_KEYS["evaluation"], phase.get("evaluation", "imitation"))
+        table = spec_class(kind).TABLE
         for key in phase:
-            if key not in PHASE_KEYS:
-                raise _unknown(here, key, list(PHASE_KEYS))
-        if phase.get("evaluation", "imitation") != "imitation":
-            raise RecipeError(f"{here} evaluation {phase['evaluation']!r}: only imitation is available "
-                              "in this version (goal reaching in the simulator comes with its evaluation)")
-        phases.append({key: _check_value(here, key, spec, phase[key]) if key in phase else spec.default
-                       for key, spec in PHASE_KEYS.items()})
+            if key not in PHASE_KEYS and key not in table:
+                raise _unknown(here, key, [*PHASE_KEYS, *table])
+        entry = {key: _check_value(here, key, spec, phase[key]) if key in phase else spec.default
+                 for key, spec in PHASE_KEYS.items()}
         if "generations" not in phase:
-            phases[-1]["generations"] = generations
+            entry["generations"] = generations
+        entry.update({key: _check_value(here, key, table[key], value) for key, value in phase.items()
+                      if key not in PHASE_KEYS})
+        phases.append(entry)
     return phases
 
 
 def _check_files(recipe: Recipe, where: str) -> None:
-    if not recipe.dataset.path:
-        raise RecipeError(f"{where} [dataset] path is required")
-    dataset = recipe.resolve(recipe.dataset.path)
-    if not dataset.is_file():
-        raise RecipeError(f"{where} [dataset] path: {dataset} does not exist")
-    if recipe.dataset.size and len(recipe.dataset.size) != 2:
-        raise RecipeError(f"{where} [dataset] size must be [width, height], got {recipe.dataset.size}")
-    if not 0.0 <= recipe.dataset.validation < 1.0:
-        raise RecipeError(f"{where} [dataset] validation must be a fraction in [0, 1), got "
-                          f"{recipe.dataset.validation}")
-    if recipe.dataset.validation and recipe.dataset.validation_clips:
-        raise RecipeError(f"{where} [dataset] give validation (a fraction) or validation_clips, not both")
+    for index, phase in enumerate(recipe.phases):
+        spec = spec_class(phase.evaluation)
+        here = f"{where} [{spec.table}]" if len(recipe.phases) == 1 else \
+            f"{where} [[phases]] {index + 1} ({phase.evaluation}, [{spec.table}]):"
+        spec.check(phase.table, recipe, here)
     for key in ("forward", "yaw"):
         pair = getattr(recipe.limits, key)
         if len(pair) != 2 or not all(math.isfinite(v) for v in pair) or not pair[0] < pair[1]:
@@ -319,9 +306,15 @@ def _check_files(recipe: Recipe, where: str) -> None:
     for seed in recipe.structure.seeds:
         if not recipe.resolve(seed).is_file():
             raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist")
-    if recipe.objectives.early_stopping and not (recipe.dataset.validation or recipe.dataset.validation_clips):
-        raise RecipeError(f"{where} [objectives] early_stopping needs validation clips ([dataset] validation "
-                          "or validation_clips)")
+    final = spec_class(recipe.phases[-1].evaluation)
+    if recipe.objectives.select not in ("", "sum", *final.objectives):
+        raise RecipeError(f"{where} [objectives] select {recipe.objectives.select!r} is not an objective of the "
+                          f"last phase ({', '.join(final.objectives)}) or sum")
+    last = recipe.phases[-1].table
+    has_validation = last.get("validation") or last.get("validation_clips") or last.get("validation_courses")
+    if recipe.objectives.early_stopping and not has_validation:
+        raise RecipeError(f"{where} [objectives] early_stopping needs a validation set in the last phase "
+                          "([dataset] validation or validation_clips; [goal] validation_courses)")
     if max(recipe.evolution.crossover, recipe.evolution.mutation, recipe.evolution.parameter_mutation) > 1:
         raise RecipeError(f"{where} [evolution] crossover, mutation and parameter_mutation are "
                           "probabilities (at most 1)")

@@ -1,30 +1,17 @@
-"""Running an experiment: from a recipe to a run directory, with checkpoints and resume.
+"""Running an experiment: from a recipe to a run directory, phase by phase, with resume.
 
-The run directory (DESIGN.md "Run directory"):
+A run is a list of phases (``[[phases]]``), each with its evaluation (imitation of a
+dataset, goal reaching in a world; :mod:`imitgp.evaluate.evaluation`), its data and
+its generations. The engine (:mod:`imitgp.evolve.engine`) breeds; this module has
+the new programs evaluated by an executor under the phase's training evaluation,
+scores the front on its validation set every generation, and at a phase change
+re-evaluates the whole population under the new objectives (the history records
+the phase). At the end ``best.json`` is chosen from the last phase's front and
+scored once on its test set. The run directory is written through
+:mod:`imitgp.evolve.rundir`.
 
-``recipe.toml``
-    the recipe with every default filled in and paths made absolute;
-``run.json``
-    versions, seed, dataset fingerprint, clips of each set, rotation source, what
-    is fitted, the baselines (constant predictor and ridge BC) on every set, the
-    test scores of ``best.json``, status, timings;
-``history.parquet``
-    one row per evaluated individual (``set = train``) and per front member scored
-    on the validation clips (``set = validation``): generation, island, phase,
-    objectives, RMSE, size, depth, rank, program hash, evaluation seconds, error;
-``checkpoint.json``
-    the state after the last complete generation, written atomically (no pickle);
-``front.json``
-    the non-dominated programs of all islands with their objectives;
-``best-by-generation.jsonl``
-    the lowest-Y program after each generation (JSON lines), for the run views;
-``best.json``
-    the selected controller (by default the front's lowest Y), a program file
-    that ``inspect``, ``eval`` and ``drive`` read, with its validation and test
-    scores and the baselines' beside them.
-
-With ``[learning]`` fitting, an evaluation returns the fitted program (fitted
-coefficients, output scaling) and that is what the population keeps
+With ``[learning]`` fitting, an imitation evaluation returns the fitted program
+(fitted coefficients, output scaling) and that is what the population keeps
 (Lamarckian); the archive knows both the offspring's and the fitted program's
 hash, and the history records the fitted one.
 
@@ -40,37 +27,32 @@ import json
 import math
 import os
 import time
+import tomllib
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from imitgp import __version__
-from imitgp.data.reader import Dataset
-from imitgp.data.select import split_clips
-from imitgp.errors import DatasetError, ImitgpError, ProgramError, RecipeError, RunInterrupted
-from imitgp.evaluate.executor import ClipSet, load_clips, make_executor
-from imitgp.evaluate.fitness import Evaluation
-from imitgp.evaluate.fitting import FitOptions
-from imitgp.evolve import engine
+from imitgp.errors import ImitgpError, ProgramError, RecipeError, RunInterrupted
+from imitgp.evaluate.evaluation import EvaluationSpec, Score, spec_class
+from imitgp.evaluate.executor import make_executor
+from imitgp.evolve import engine, rundir
 from imitgp.evolve.recipe import Recipe, load_recipe, to_toml
 from imitgp.program.grammar import GRAMMAR_DIR, Grammar, load_grammar
 from imitgp.program.operators import Limits, annotate_program
 from imitgp.program.tree import STRUCTURES, Program
 
-__all__ = ["GenerationReport", "RunInterrupted", "evolve", "load_front", "prepare"]
+__all__ = ["GenerationReport", "PhasePlan", "Plan", "RunInterrupted", "evolve", "load_front", "prepare"]
 
-CHECKPOINT_FORMAT = "imitgp-checkpoint"
-CHECKPOINT_VERSION = 1
 DEFAULT_GRAMMARS = {
     "command": {"command": "command"},
     "free": {"command": "free"},
     "restricted": {"command": "restricted-command", "detection": "restricted-detection"},
 }
-HISTORY_COLUMNS = ["generation", "island", "phase", "set", "hash", "evaluated", "F", "Y", "rmse_forward",
-                   "rmse_yaw", "size", "depth", "rank", "seconds", "error"]
+load_front = rundir.load_front
 
 
 @dataclass
@@ -80,7 +62,8 @@ class GenerationReport:
     generation: int
     generations: int
     phase: int
-    best: list[tuple[float, float]]  # per island: best F, best Y
+    names: tuple[str, ...]  # the phase's objectives
+    best: list[tuple[float, ...]]  # per island: the lowest of each objective
     evaluations: int
     evaluations_per_s: float
     seconds_left: float
@@ -91,17 +74,53 @@ class GenerationReport:
 
 
 @dataclass
+class PhasePlan:
+    """One phase resolved: its evaluation on every set, objectives, baselines."""
+
+    index: int
+    evaluation: str
+    generations: int
+    specs: dict[str, EvaluationSpec]  # "train", and "validation"/"test" when there are
+    objectives: tuple[str, ...]
+    details: tuple[str, ...]
+    camera: dict
+    rotation: str | None = None  # imitation: the rotation source (auto resolved)
+    baselines: dict | None = None  # imitation: the baselines' scores per set
+
+    def key(self, which: str) -> str:
+        return f"{self.index}/{which}"
+
+    def describe(self) -> dict:
+        out = {"index": self.index, "evaluation": self.evaluation, "generations": self.generations,
+               "objectives": list(self.objectives), "details": list(self.details)}
+        for which, spec in self.specs.items():
+            out[which] = spec.describe()
+        if self.rotation:
+            out["rotation"] = self.rotation
+        return out
+
+
+@dataclass
 class Plan:
     """A recipe resolved into what the run needs."""
 
     recipe: Recipe
     grammars: dict[str, Grammar]
-    clips: ClipSet
+    phases: list[PhasePlan]
     seeds: list[Program]
     config: engine.EvolutionConfig
-    camera: dict
-    rotation: str = "auto"  # the source the clips use (auto resolved; "mixed" when they differ)
-    baselines: dict | None = None  # their scores per set (run.json "baselines")
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def last(self) -> PhasePlan:
+        return self.phases[-1]
+
+    @property
+    def specs(self) -> dict[str, EvaluationSpec]:
+        return {phase.key(which): spec for phase in self.phases for which, spec in phase.specs.items()}
+
+    def phase_at(self, generation: int) -> PhasePlan:
+        return self.phases[self.recipe.phase_of(generation)]
 
 
 def _grammars(recipe: Recipe) -> dict[str, Grammar]:
@@ -126,26 +145,30 @@ def _grammars(recipe: Recipe) -> dict[str, Grammar]:
     return grammars
 
 
-def prepare(recipe: Recipe) -> Plan:
-    """Resolve grammars, clips, seeds and the engine's configuration (checking everything)."""
-    grammars = _grammars(recipe)
-    path = recipe.resolve(recipe.dataset.path)
-    where = f"recipe {recipe.path.name}: [dataset]"
-    size = tuple(recipe.dataset.size) if recipe.dataset.size else None
-    with Dataset.open(path) as ds:
+def _phase_plan(recipe: Recipe, index: int) -> PhasePlan:
+    phase = recipe.phases[index]
+    cls = spec_class(phase.evaluation)
+    where = f"recipe {recipe.path.name}: [{cls.table}]" if len(recipe.phases) == 1 else \
+        f"recipe {recipe.path.name}: [[phases]] {index + 1}:"
+    specs = cls.plan(phase.table, recipe, where)
+    train = specs["train"]
+    rotation = None
+    if phase.evaluation == "imitation":
+        first = train.first_clip()  # type: ignore[attr-defined]
+        camera = first.camera.to_dict()
         try:
-            split = split_clips(ds, clips=recipe.dataset.clips, clip_seconds=recipe.dataset.clip_seconds,
-                                test=recipe.dataset.test_clips, validation=recipe.dataset.validation_clips,
-                                validation_fraction=recipe.dataset.validation)
-        except DatasetError as error:
+            rotation = train.rotation_used()  # type: ignore[attr-defined]
+        except RecipeError as error:
             raise RecipeError(f"{where} {error}") from None
-        first = ds.clip(split.train[0], size=size)
-    from imitgp.evaluate.context import rotation_source
+    else:
+        camera = train.camera().to_dict()  # type: ignore[attr-defined]
+    return PhasePlan(index, phase.evaluation, phase.generations, specs, cls.objectives, cls.details, camera, rotation)
 
-    try:
-        rotation = rotation_source(first, recipe.dataset.rotation)
-    except ImitgpError as error:
-        raise RecipeError(f"{where} rotation: {error}") from None
+
+def prepare(recipe: Recipe) -> Plan:
+    """Resolve grammars, every phase's evaluations, seeds and the engine's configuration."""
+    grammars = _grammars(recipe)
+    phases = [_phase_plan(recipe, k) for k in range(len(recipe.phases))]
     seeds = []
     where = f"recipe {recipe.path.name}: [structure] seeds:"
     for seed_file in recipe.structure.seeds:
@@ -168,11 +191,7 @@ def prepare(recipe: Recipe) -> Plan:
         seed=ev.seed, size_objective=recipe.objectives.size, param_mutation=ev.parameter_mutation,
         param_scale=ev.parameter_scale, init=ev.init,
         limits=Limits(recipe.structure.max_depth, recipe.structure.max_size))
-    clips = ClipSet(str(path), split.train, split.validation, split.test, size, recipe.dataset.rotation,
-                    FitOptions(coefficients=recipe.learning.coefficients, scaling=recipe.learning.scaling,
-                               folds=recipe.learning.folds),
-                    recipe.limits_dict)
-    return Plan(recipe, grammars, clips, seeds, config, first.camera.to_dict(), rotation)
+    return Plan(recipe, grammars, phases, seeds, config)
 
 
 def _fingerprint(path: str) -> str:
@@ -183,15 +202,19 @@ def _fingerprint(path: str) -> str:
     return digest.hexdigest()
 
 
-def _write_json(path: Path, data) -> None:
-    partial = path.with_name(path.name + ".part")
-    partial.write_text(json.dumps(data, indent=1))
-    os.replace(partial, path)
+def _datasets(plan: Plan) -> dict[str, str]:
+    """Every dataset a phase reads, with its fingerprint (resume refuses a changed one)."""
+    paths = {spec.path for phase in plan.phases for spec in phase.specs.values() if getattr(spec, "path", "")}
+    return {path: _fingerprint(path) for path in sorted(paths)}
 
 
 def _resolved_data(recipe: Recipe) -> dict:
     data = json.loads(json.dumps(recipe.data))
-    data["dataset"]["path"] = str(recipe.resolve(recipe.dataset.path))
+    if data["dataset"]["path"]:
+        data["dataset"]["path"] = str(recipe.resolve(data["dataset"]["path"]))
+    for phase in data["phases"]:
+        if phase.get("path"):
+            phase["path"] = str(recipe.resolve(phase["path"]))
     for key in ("grammar", "detection_grammar"):
         if data["structure"][key]:
             data["structure"][key] = str(recipe.resolve(data["structure"][key]))
@@ -208,100 +231,39 @@ def default_run_dir(recipe: Recipe) -> Path:
     return candidate
 
 
-class _History:
-    """History rows, written whole to ``history.parquet`` after each generation (atomically)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.rows: dict[str, list] = {c: [] for c in HISTORY_COLUMNS}
-
-    def load(self, up_to_generation: int) -> None:
-        import pyarrow.parquet as pq
-
-        if not self.path.exists():
-            return
-        table = pq.read_table(self.path).to_pydict()
-        keep = [i for i, g in enumerate(table["generation"]) if g <= up_to_generation]
-        self.rows = {c: [table[c][i] for i in keep] for c in HISTORY_COLUMNS}
-
-    def add(self, generation: int, island: int, phase: int, which: str, program: Program,
-            evaluation: Evaluation, rank: int, evaluated: str | None = None) -> None:
-        """A row; ``program`` is the one kept (fitted), ``evaluated`` the offspring's hash."""
-        values = [generation, island, phase, which, program.hash, evaluated or program.hash, evaluation.F, evaluation.Y,
-                  evaluation.rmse_forward, evaluation.rmse_yaw, program.size, program.depth, rank,
-                  evaluation.seconds, evaluation.error]
-        for column, value in zip(HISTORY_COLUMNS, values):
-            self.rows[column].append(value)
-
-    def write(self) -> None:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        schema = pa.schema([("generation", pa.int32()), ("island", pa.int16()), ("phase", pa.int16()),
-                            ("set", pa.string()), ("hash", pa.string()), ("evaluated", pa.string()),
-                            ("F", pa.float64()),
-                            ("Y", pa.float64()), ("rmse_forward", pa.float64()), ("rmse_yaw", pa.float64()),
-                            ("size", pa.int32()), ("depth", pa.int16()), ("rank", pa.int32()),
-                            ("seconds", pa.float64()), ("error", pa.string())])
-        partial = self.path.with_name(self.path.name + ".part")
-        pq.write_table(pa.table(self.rows, schema=schema), partial)
-        os.replace(partial, self.path)
+def _measures(plan: Plan) -> list[str]:
+    """The objective and detail columns of every phase, first seen first."""
+    out: list[str] = []
+    for phase in plan.phases:
+        out += [m for m in (*phase.objectives, *phase.details) if m not in out]
+    return out
 
 
-class _BestLog:
-    """``best-by-generation.jsonl``: the lowest-Y program of the populations after each
-    generation (NSGA-II keeps that extreme point, so it is the lowest Y so far), for
-    viewers that show the best program of every generation."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.lines: list[str] = []
-
-    def load(self, up_to_generation: int) -> None:
-        if self.path.is_file():
-            self.lines = [line for line in self.path.read_text().splitlines()
-                          if line and json.loads(line)["generation"] <= up_to_generation]
-
-    def add(self, state: engine.EvolutionState) -> None:
-        best = None
-        for island in state.islands:
-            for program, values in zip(island.programs, island.objectives):
-                if np.isfinite(values).all() and (best is None or (values[1], values[0]) < (best[1][1], best[1][0])):
-                    best = (program, values)
-        if best is not None:
-            self.lines.append(json.dumps({"generation": state.generation, "hash": best[0].hash,
-                                          "F": float(best[1][0]), "Y": float(best[1][1]),
-                                          "program": best[0].to_json()}))
-        partial = self.path.with_name(self.path.name + ".part")
-        partial.write_text("\n".join(self.lines) + ("\n" if self.lines else ""))
-        os.replace(partial, self.path)
+# -- the engine's state in the checkpoint --------------------------------------------------------
 
 
-def _checkpoint(state: engine.EvolutionState, validation: dict, path: Path) -> None:
-    _write_json(path, {
-        "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
-        "generation": state.generation,
-        "islands": [{"programs": [p.to_json() for p in island.programs],
-                     "objectives": island.objectives.tolist()} for island in state.islands],
-        "archive": state.archive, "validation": validation,
-        "best_validation": state.best_validation, "stale": state.stale,
-    })
+def _checkpoint_data(state: engine.EvolutionState, validation: dict) -> dict:
+    return {"generation": state.generation, "phase": state.phase, "evaluations": state.evaluations,
+            "islands": [{"programs": [p.to_json() for p in island.programs],
+                         "objectives": island.objectives.tolist()} for island in state.islands],
+            "archive": state.archive, "validation": validation,
+            "best_validation": state.best_validation, "stale": state.stale}
 
 
 def _restore(path: Path) -> tuple[engine.EvolutionState, dict]:
-    if not path.is_file():
-        raise RecipeError(f"{path.parent}: no checkpoint.json to resume from")
+    data = rundir.read_checkpoint(path)
     try:
-        data = json.loads(path.read_text())
-        if data.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError("not a checkpoint")
         islands = [engine.Island([Program.from_json(p) for p in i["programs"]],
                                  np.asarray(i["objectives"], np.float64)) for i in data["islands"]]
         state = engine.EvolutionState(int(data["generation"]), islands, data["archive"],
-                                      float(data["best_validation"]), int(data["stale"]))
+                                      float(data["best_validation"]), int(data["stale"]), int(data["phase"]),
+                                      int(data["evaluations"]))
         return state, data["validation"]
     except (ValueError, KeyError, TypeError, AttributeError, ImitgpError) as error:
         raise RecipeError(f"{path}: the checkpoint is damaged ({error})") from None
+
+
+# -- evaluation ---------------------------------------------------------------------------------
 
 
 class _Fitted(OrderedDict):
@@ -320,27 +282,45 @@ class _Fitted(OrderedDict):
             self.popitem(last=False)
 
 
-def _evaluate_new(programs: list[Program], executor, state: engine.EvolutionState,
-                  config: engine.EvolutionConfig, fitted: _Fitted) -> dict[str, tuple[Program, Evaluation]]:
-    """Evaluate the programs not in the archive yet (each distinct one once).
+@dataclass
+class _Context:
+    """What the loop carries besides the engine's state."""
 
-    Returns, for each newly archived hash, the program kept for it and its evaluation.
-    """
+    plan: Plan
+    executor: object
+    history: rundir.History
+    best_log: rundir.BestLog
+    run_dir: Path
+    validation: dict
+    fitted: _Fitted
+    progress: Callable | None = None
+    started: float = 0.0
+    evaluated: int = 0
+    first_generation: int = 0
+
+
+def _evaluate_new(programs: list[Program], ctx: _Context, state: engine.EvolutionState,
+                  phase: PhasePlan) -> dict[str, tuple[Program, Score]]:
+    """Evaluate the programs not in the archive yet (each distinct one once) on the phase's
+    training set. Returns, for each newly archived hash, the program kept and its score."""
     todo: dict[str, Program] = {}
     for p in programs:
-        if not (p.hash in state.archive and p.hash in fitted) and p.hash not in todo:
+        if not (p.hash in state.archive and p.hash in ctx.fitted) and p.hash not in todo:
             todo[p.hash] = p
-    results = executor.evaluate(list(todo.values())) if todo else []
+    results = ctx.executor.evaluate(list(todo.values()), phase.key("train"), fit=True) if todo else []
     out = {}
     for (key, program), result in zip(todo.items(), results):
         kept = Program.from_json(result.program) if result.program is not None else program
         fresh = key not in state.archive
         if fresh:
-            state.archive[key] = engine.objective_vector(result.F, result.Y, kept.size, config)
+            state.archive[key] = engine.objective_vector(result.objectives, phase.objectives, kept.size,
+                                                         ctx.plan.config)
+            state.evaluations += 1
             out[key] = (kept, result)
         state.archive.setdefault(kept.hash, state.archive[key])
-        fitted.keep(key, kept)
-        fitted.keep(kept.hash, kept)
+        ctx.fitted.keep(key, kept)
+        ctx.fitted.keep(kept.hash, kept)
+    ctx.evaluated += len(out)
     return out
 
 
@@ -354,9 +334,22 @@ def _ranks(objectives: np.ndarray) -> np.ndarray:
     return nsga2.non_dominated_sort(objectives)
 
 
-def _select(front: list[tuple[Program, np.ndarray]], criterion: str) -> tuple[Program, np.ndarray]:
-    column = {"F": lambda v: v[0], "Y": lambda v: v[1], "sum": lambda v: v[0] + v[1]}[criterion]
-    return min(front, key=lambda item: (column(item[1]), item[0].size, item[0].hash))
+def _criterion(plan: Plan, phase: PhasePlan) -> Callable[[np.ndarray], float]:
+    """The selection criterion of a phase on an objective vector: one objective, or their sum."""
+    select = plan.recipe.objectives.select if phase is plan.last else ""
+    if select == "sum":
+        count = len(phase.objectives)
+        return lambda v: float(np.sum(v[:count]))
+    name = select or spec_class(phase.evaluation).select
+    column = phase.objectives.index(name)
+    return lambda v: float(v[column])
+
+
+def _select(front: list[tuple[Program, np.ndarray]], key) -> tuple[Program, np.ndarray]:
+    return min(front, key=lambda item: (key(item[1]), item[0].size, item[0].hash))
+
+
+# -- the run ------------------------------------------------------------------------------------
 
 
 def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = None, seed: int | None = None,
@@ -373,7 +366,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
 
     Raises
     ------
-    RecipeError, DatasetError, GrammarError
+    RecipeError, DatasetError, GrammarError, WorldError
         For a bad recipe or its files (before anything runs).
     RunInterrupted
         On Ctrl-C, after the checkpoint of the last complete generation.
@@ -385,31 +378,10 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         overrides.setdefault("executor", {})["workers"] = workers
     recipe = load_recipe(recipe_path, overrides)
     plan = prepare(recipe)
-    resolved = _resolved_data(recipe)
+    datasets = _datasets(plan)
     if resume is not None:
         run_dir = Path(resume)
-        stored = run_dir / "recipe.toml"
-        if not stored.is_file():
-            raise RecipeError(f"{run_dir}: not a run directory (no recipe.toml)")
-        import tomllib
-
-        try:
-            before = tomllib.loads(stored.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-            raise RecipeError(f"{stored}: unreadable ({error})") from None
-        current = json.loads(json.dumps(resolved))
-        for data in (before, current):  # where evaluations run does not change the run
-            data.pop("executor", None)
-            data.get("output", {}).pop("dir", None)
-        if before != current:
-            raise RecipeError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
-                              "resume with the same ones (and the same --seed)")
-        previous = run_dir / "run.json"
-        if previous.is_file():
-            fingerprint = json.loads(previous.read_text()).get("dataset_blake2")
-            if fingerprint and fingerprint != _fingerprint(plan.clips.path):
-                raise RecipeError(f"{run_dir}: the dataset {plan.clips.path} changed since the run started; "
-                                  "its objectives would not compare")
+        _check_resume(run_dir, recipe, datasets)
         state, validation_scores = _restore(run_dir / "checkpoint.json")
     else:
         run_dir = Path(out) if out is not None else default_run_dir(recipe)
@@ -418,41 +390,30 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "recipe.toml").write_text(to_toml(_resolved_data(recipe)))
         state, validation_scores = None, {}
-    history = _History(run_dir / "history.parquet")
-    best_log = _BestLog(run_dir / "best-by-generation.jsonl")
-    clips = plan.clips
-    run_info = {
-        "imitgp": __version__, "recipe": str(recipe.path), "name": recipe.name, "seed": plan.config.seed,
-        "dataset": clips.path, "dataset_blake2": _fingerprint(clips.path),
-        "train_clips": [c.name for c in clips.train], "validation_clips": [c.name for c in clips.validation],
-        "test_clips": [c.name for c in clips.test], "rotation": plan.rotation,
-        "learning": {"coefficients": clips.fit.coefficients, "scaling": clips.fit.scaling,
-                     "folds": clips.fit.folds},
-        "limits": {k: list(v) for k, v in (clips.limits or {}).items()},
-        "populations": _population_count(plan),
-        "camera": plan.camera, "status": "running", "started": time.time(),
-    }
+    history = rundir.History(run_dir / "history.parquet", _measures(plan))
+    best_log = rundir.BestLog(run_dir / "best-by-generation.jsonl")
+    run_info = _run_info(plan, recipe, datasets)
     if resume is not None and (run_dir / "run.json").is_file():
-        run_info = {**json.loads((run_dir / "run.json").read_text()), "status": "running",
-                    "resumed": time.time()}
+        run_info = {**rundir.read_json(run_dir / "run.json"), "status": "running", "resumed": time.time()}
         history.load(state.generation)
         best_log.load(state.generation)
     if "baselines" not in run_info:
-        run_info["baselines"] = compute_baselines(plan)
-    plan.baselines = run_info["baselines"]
-    _write_json(run_dir / "run.json", run_info)
+        _baselines(plan, run_info)
+    for phase, recorded in zip(plan.phases, run_info.get("phases", [])):
+        phase.baselines = recorded.get("baselines")
+    rundir.write_json(run_dir / "run.json", run_info)
     try:
-        executor = make_executor(recipe.executor.kind, plan.clips, workers=recipe.executor.workers,
-                                 cache_bytes=recipe.executor.cache_mb << 20)
+        executor = make_executor(recipe.executor.kind, plan.specs, workers=recipe.executor.workers)
         try:
-            state, validation_scores = _loop(plan, executor, state, validation_scores, history, best_log,
-                                             run_dir, progress)
-            best = _finish(plan, state, validation_scores, run_dir, executor, run_info["baselines"])
+            ctx = _Context(plan, executor, history, best_log, run_dir, validation_scores,
+                           _Fitted(8 * plan.config.islands * plan.config.population), progress)
+            state = _loop(ctx, state)
+            best = _finish(ctx, state, run_info)
         finally:
             executor.close()
     except KeyboardInterrupt:
         run_info["status"] = "interrupted"
-        _write_json(run_dir / "run.json", run_info)
+        rundir.write_json(run_dir / "run.json", run_info)
         last = _last_generation(run_dir)
         if last == "none":
             raise RunInterrupted(f"interrupted before the initial population was evaluated; nothing to "
@@ -461,21 +422,86 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         raise RunInterrupted(f"interrupted; the checkpoint holds generation {last}: continue with: {again}") from None
     except BaseException:
         run_info["status"] = "failed"
-        _write_json(run_dir / "run.json", run_info)
+        rundir.write_json(run_dir / "run.json", run_info)
         raise
     run_info.update(status="finished", finished=time.time(), generations=state.generation,
-                    evaluations=len(state.archive),
-                    best={key: best.get(key) for key in ("F", "Y", "size", "validation", "test")})
-    _write_json(run_dir / "run.json", run_info)
+                    evaluations=state.evaluations,
+                    best={key: best.get(key) for key in (*plan.last.objectives, "size", "validation", "test")})
+    rundir.write_json(run_dir / "run.json", run_info)
     return run_dir
+
+
+def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> None:
+    stored = run_dir / "recipe.toml"
+    if not stored.is_file():
+        raise RecipeError(f"{run_dir}: not a run directory (no recipe.toml)")
+    try:
+        before = tomllib.loads(stored.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise RecipeError(f"{stored}: unreadable ({error})") from None
+    current = json.loads(json.dumps(_resolved_data(recipe)))
+    for data in (before, current):  # where evaluations run does not change the run
+        data.pop("executor", None)
+        data.get("output", {}).pop("dir", None)
+    if before != current:
+        raise RecipeError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
+                          "resume with the same ones (and the same --seed and --set)")
+    previous = run_dir / "run.json"
+    if previous.is_file():
+        recorded = rundir.read_json(previous).get("datasets") or {}
+        for path, fingerprint in datasets.items():
+            if recorded.get(path) not in (None, fingerprint):
+                raise RecipeError(f"{run_dir}: the dataset {path} changed since the run started; "
+                                  "its objectives would not compare")
+
+
+def _run_info(plan: Plan, recipe: Recipe, datasets: dict[str, str]) -> dict:
+    info = {"imitgp": __version__, "recipe": str(recipe.path), "name": recipe.name, "seed": plan.config.seed,
+            "datasets": datasets, "phases": [phase.describe() for phase in plan.phases],
+            "limits": {k: list(v) for k, v in recipe.limits_dict.items()},
+            "populations": _population_count(plan), "camera": plan.last.camera,
+            "status": "running", "started": time.time()}
+    imitation = [p for p in plan.phases if p.evaluation == "imitation"]
+    if imitation:  # the last imitation phase's sets, for tools that read clips
+        phase = imitation[-1]
+        train = phase.specs["train"]
+        info.update(dataset=train.path, dataset_blake2=datasets.get(train.path),  # type: ignore[attr-defined]
+                    rotation=phase.rotation,
+                    learning={"coefficients": train.fit.coefficients, "scaling": train.fit.scaling,  # type: ignore[attr-defined]
+                              "folds": train.fit.folds},  # type: ignore[attr-defined]
+                    **{f"{which}_clips": [c.name for c in phase.specs[which].clips] if which in phase.specs else []  # type: ignore[attr-defined]
+                       for which in ("train", "validation", "test")})
+    return info
 
 
 def _population_count(plan: Plan) -> dict:
     """How many populations the run evaluates (docs/evolution.md, "What a run evaluates")."""
     config = plan.config
-    return {"islands": config.islands, "population": config.population,
-            "generations": plan.recipe.total_generations,
-            "at_most_evaluations": config.islands * config.population * (plan.recipe.total_generations + 1)}
+    total = plan.recipe.total_generations
+    changes = len(plan.phases) - 1  # a phase change re-evaluates the population
+    return {"islands": config.islands, "population": config.population, "generations": total,
+            "at_most_evaluations": config.islands * config.population * (total + 1 + changes)}
+
+
+def _baselines(plan: Plan, run_info: dict) -> None:
+    """Fit the baselines of every imitation phase on its training clips; score them on its sets."""
+    run_info["baselines"] = None
+    if not plan.recipe.baselines.enabled:
+        return
+    from imitgp.evaluate.baselines import fit_baselines
+
+    for phase, described in zip(plan.phases, run_info["phases"]):
+        if phase.evaluation != "imitation":
+            continue
+        clips = {which: spec.load() for which, spec in phase.specs.items()}  # type: ignore[attr-defined]
+        fitted = fit_baselines(clips["train"], ridge_width=plan.recipe.baselines.ridge_width,
+                               limits=phase.specs["train"].limits)  # type: ignore[attr-defined]
+        scores: dict = {"fitted": fitted.describe()}
+        for which, chosen in clips.items():
+            scores[which] = {name: {k: _finite_or_none(v) for k, v in values.items()}
+                             for name, values in fitted.scores(chosen).items()}
+        described["baselines"] = scores
+        run_info["baselines"] = scores  # the last imitation phase's, for the summary and reports
 
 
 def _last_generation(run_dir: Path) -> int | str:
@@ -485,66 +511,90 @@ def _last_generation(run_dir: Path) -> int | str:
         return "none"
 
 
-def _loop(plan: Plan, executor, state, validation_scores: dict, history: _History, best_log: _BestLog,
-          run_dir: Path, progress) -> tuple[engine.EvolutionState, dict]:
+def _loop(ctx: _Context, state: engine.EvolutionState | None) -> engine.EvolutionState:
+    plan = ctx.plan
     config, recipe = plan.config, plan.recipe
     total = recipe.total_generations
-    started, evaluated = time.perf_counter(), 0
-    first_generation = state.generation if state is not None else 0  # for the time-left estimate
-    fitted = _Fitted(8 * config.islands * config.population)
+    ctx.started = time.perf_counter()
+    ctx.first_generation = state.generation if state is not None else 0  # for the time-left estimate
     for island in state.islands if state is not None else []:
         for program in island.programs:
-            fitted.keep(program.hash, program)
+            ctx.fitted.keep(program.hash, program)
     if state is None:
+        phase = plan.phases[0]
         islands = engine.initial_population(config, plan.grammars, plan.seeds)
         state = engine.EvolutionState(0, [])
-        results = _evaluate_new([p for island in islands for p in island], executor, state, config, fitted)
-        evaluated += len(results)
+        results = _evaluate_new([p for island in islands for p in island], ctx, state, phase)
         for i, programs in enumerate(islands):
             objectives = np.asarray([state.archive[p.hash] for p in programs], np.float64)
-            state.islands.append(engine.Island(_kept(programs, fitted), objectives))
-            ranks = _ranks(objectives)
-            for program, rank in zip(programs, ranks):
-                if program.hash in results:
-                    kept, result = results.pop(program.hash)
-                    history.add(0, i, 0, "train", kept, result, int(rank), program.hash)
-        _validate(plan, executor, state, validation_scores, history, 0)
-        _save(state, validation_scores, history, best_log, run_dir, plan)
-        _report(progress, state, plan, evaluated, started, False, first_generation)
+            state.islands.append(engine.Island(_kept(programs, ctx.fitted), objectives))
+            _record(ctx, i, programs, _ranks(objectives), results, 0, phase.index)
+        _after_generation(ctx, state, False)
     patience = recipe.objectives.early_stopping
     while state.generation < total and not (patience and state.stale >= patience):
+        phase = plan.phase_at(state.generation + 1)
+        if phase.index != state.phase:
+            _enter_phase(ctx, state, phase)
+            continue
         offspring = engine.breed(state, config, plan.grammars)
-        results = _evaluate_new([p for children in offspring for p in children], executor, state, config, fitted)
-        evaluated += len(results)
-        generation, phase = state.generation + 1, recipe.phase_of(state.generation + 1)
+        results = _evaluate_new([p for children in offspring for p in children], ctx, state, phase)
+        generation = state.generation + 1
         for i, children in enumerate(offspring):
             combined = np.vstack([state.islands[i].objectives, [state.archive[c.hash] for c in children]])
-            ranks = _ranks(combined)[len(state.islands[i].programs):]
-            for child, rank in zip(children, ranks):
-                if child.hash in results:
-                    kept, result = results.pop(child.hash)
-                    history.add(generation, i, phase, "train", kept, result, int(rank), child.hash)
-        offspring = [_kept(children, fitted) for children in offspring]
+            _record(ctx, i, children, _ranks(combined)[len(state.islands[i].programs):], results, generation,
+                    phase.index)
+        offspring = [_kept(children, ctx.fitted) for children in offspring]
         engine.survive(state, offspring, config)
-        migrated = engine.migrate(state, config)
-        _validate(plan, executor, state, validation_scores, history, phase)
-        _save(state, validation_scores, history, best_log, run_dir, plan)
-        _report(progress, state, plan, evaluated, started, migrated, first_generation)
-    return state, validation_scores
+        _after_generation(ctx, state, engine.migrate(state, config))
+    return state
 
 
-def _validate(plan: Plan, executor, state, scores: dict, history: _History, phase: int) -> None:
-    """Score the front on the validation clips; track the best for early stopping."""
-    if not plan.clips.validation:
+def _record(ctx: _Context, island: int, programs: list[Program], ranks: np.ndarray, results: dict,
+            generation: int, phase: int) -> None:
+    """History rows of the programs first evaluated now (``ranks``: theirs in the island)."""
+    for program, rank in zip(programs, ranks):
+        if program.hash in results:
+            kept, result = results.pop(program.hash)
+            ctx.history.add(generation, island, phase, "train", kept, result, int(rank), program.hash)
+
+
+def _enter_phase(ctx: _Context, state: engine.EvolutionState, phase: PhasePlan) -> None:
+    """A new phase: the whole population re-evaluated under its objectives, a fresh archive."""
+    state.phase, state.archive = phase.index, {}
+    state.best_validation, state.stale = math.inf, 0
+    ctx.validation.clear()
+    ctx.fitted.clear()
+    programs = [p for island in state.islands for p in island.programs]
+    results = _evaluate_new(programs, ctx, state, phase)
+    for i, island in enumerate(state.islands):
+        objectives = np.asarray([state.archive[p.hash] for p in island.programs], np.float64)
+        _record(ctx, i, island.programs, _ranks(objectives), results, state.generation, phase.index)
+        island.programs = _kept(island.programs, ctx.fitted)
+        island.objectives = objectives
+    _after_generation(ctx, state, False)
+
+
+def _after_generation(ctx: _Context, state: engine.EvolutionState, migrated: bool) -> None:
+    _validate(ctx, state)
+    _save(ctx, state)
+    _report(ctx, state, migrated)
+
+
+def _validate(ctx: _Context, state) -> None:
+    """Score the front on the phase's validation set; track the best for early stopping."""
+    plan = ctx.plan
+    phase = plan.phases[state.phase]
+    if "validation" not in phase.specs:
         return
     front = engine.front_of(state)
-    todo = [p for p, _ in front if p.hash not in scores]
-    for program, result in zip(todo, executor.evaluate(todo, "validation") if todo else []):
-        scores[program.hash] = [result.F, result.Y, result.rmse_forward, result.rmse_yaw]
-        history.add(state.generation, -1, phase, "validation", program, result, 0)
-    column = {"F": 0, "Y": 1, "sum": None}[plan.recipe.objectives.select]
-    values = [scores[p.hash] for p, _ in front]
-    candidates = [v[0] + v[1] if column is None else v[column] for v in values]
+    todo = [p for p, _ in front if p.hash not in ctx.validation]
+    scores = ctx.executor.evaluate(todo, phase.key("validation")) if todo else []
+    for program, result in zip(todo, scores):
+        ctx.validation[program.hash] = [result.objectives[n] for n in phase.objectives] + \
+            [result.details.get(d, math.nan) for d in phase.details]
+        ctx.history.add(state.generation, -1, phase.index, "validation", program, result, 0)
+    key = _criterion(plan, phase)
+    candidates = [key(np.asarray(ctx.validation[p.hash][:len(phase.objectives)])) for p, _ in front]
     best = min((c for c in candidates if math.isfinite(c)), default=math.inf)  # NaN: failed on validation
     if best < state.best_validation - 1e-9:
         state.best_validation, state.stale = best, 0
@@ -552,121 +602,105 @@ def _validate(plan: Plan, executor, state, scores: dict, history: _History, phas
         state.stale += 1
 
 
-def _save(state, validation_scores, history: _History, best_log: _BestLog, run_dir: Path, plan: Plan) -> None:
-    history.write()  # first: on resume, rows past the checkpoint are dropped from both
-    best_log.add(state)
-    _checkpoint(state, validation_scores, run_dir / "checkpoint.json")
-    _write_front(plan, state, validation_scores, run_dir)
+def _save(ctx: _Context, state) -> None:
+    ctx.history.write()  # first: on resume, rows past the checkpoint are dropped from both
+    phase = ctx.plan.phases[state.phase]
+    ctx.best_log.add(state.generation, state.phase, phase.objectives, _criterion(ctx.plan, phase), state.islands)
+    rundir.write_checkpoint(ctx.run_dir / "checkpoint.json", _checkpoint_data(state, ctx.validation))
+    _write_front(ctx, state)
 
 
-def _scores(values) -> dict:
-    """F, Y and pooled RMSEs as JSON (null where the program failed)."""
-    names = ("F", "Y", "rmse_forward", "rmse_yaw")
+def _named(names, values) -> dict:
+    """Objectives (and details) as JSON: null where the program failed."""
     return {name: _finite_or_none(value) for name, value in zip(names, values)}
 
 
-def _clip_ranges(infos) -> list[dict]:
-    return [{"name": c.name, "start_ns": c.start_ns, "end_ns": c.end_ns, "frames": c.frames} for c in infos]
-
-
-def _program_record(plan: Plan, program: Program, values, validation: list | None, generation: int,
-                    run_dir: Path, extra: dict | None = None) -> Program:
-    objectives = {"F": float(values[0]), "Y": float(values[1]), "size": program.size}
-    if validation is not None:  # null where the program failed on the validation clips
-        objectives["validation"] = _scores(validation)
+def _program_record(ctx: _Context, state, program: Program, values, extra: dict | None = None) -> Program:
+    plan, phase = ctx.plan, ctx.plan.phases[state.phase]
+    objectives = {**_named(phase.objectives, values), "size": program.size}
+    validation = ctx.validation.get(program.hash)
+    if validation is not None:  # null where the program failed on the validation set
+        objectives["validation"] = _named((*phase.objectives, *phase.details), validation)
     objectives.update(extra or {})
-    clips = plan.clips
-    provenance = {"run": str(run_dir.resolve()), "recipe": str(plan.recipe.path), "generation": generation,
-                  "seed": plan.config.seed, "dataset": clips.path, "rotation": plan.rotation,
-                  "train_clips": [c.name for c in clips.train],
-                  "validation_clips": [c.name for c in clips.validation],
-                  "test_clips": [c.name for c in clips.test],
-                  "clip_ranges": {which: _clip_ranges(getattr(clips, which))
-                                  for which in ("train", "validation", "test")},
-                  "hash": program.hash, "clip_size": list(clips.size) if clips.size else None,
-                  "clip_seconds": plan.recipe.dataset.clip_seconds}
-    return program.replace(grammar=program.grammar or plan.grammars["command"].name, camera=plan.camera,
+    provenance = {"run": str(ctx.run_dir.resolve()), "recipe": str(plan.recipe.path),
+                  "generation": state.generation, "seed": plan.config.seed, "hash": program.hash,
+                  "phase": phase.index, "evaluation": phase.evaluation,
+                  **_sets_provenance(phase, plan.recipe)}
+    return program.replace(grammar=program.grammar or plan.grammars["command"].name, camera=phase.camera,
                            objectives=objectives, provenance=provenance)
 
 
+def _sets_provenance(phase: PhasePlan, recipe: Recipe) -> dict:
+    """What ``eval``, ``inspect`` and ``report`` need to score the program on the same data."""
+    if phase.evaluation == "imitation":
+        train = phase.specs["train"]
+        ranges = {which: [{"name": c.name, "start_ns": c.start_ns, "end_ns": c.end_ns, "frames": c.frames}
+                          for c in phase.specs[which].clips] if which in phase.specs else []  # type: ignore[attr-defined]
+                  for which in ("train", "validation", "test")}
+        return {"dataset": train.path, "rotation": phase.rotation,  # type: ignore[attr-defined]
+                "train_clips": [c["name"] for c in ranges["train"]],
+                "validation_clips": [c["name"] for c in ranges["validation"]],
+                "test_clips": [c["name"] for c in ranges["test"]], "clip_ranges": ranges,
+                "clip_size": list(train.size) if train.size else None,  # type: ignore[attr-defined]
+                "clip_seconds": recipe.phases[phase.index].table.get("clip_seconds", 0.0)}
+    return {"world": {which: spec.describe() for which, spec in phase.specs.items()}}
+
+
 def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+    return float(value) if value is not None and math.isfinite(value) else None
 
 
-def _write_front(plan: Plan, state, validation_scores: dict, run_dir: Path) -> list:
+def _write_front(ctx: _Context, state) -> list:
     front = engine.front_of(state)
-    records = [_program_record(plan, p, v, validation_scores.get(p.hash), state.generation, run_dir).to_json()
-               for p, v in sorted(front, key=lambda item: tuple(item[1]))]
-    _write_json(run_dir / "front.json", {"generation": state.generation, "programs": records})
+    records = [_program_record(ctx, state, p, v).to_json() for p, v in sorted(front, key=lambda item: tuple(item[1]))]
+    rundir.write_front(ctx.run_dir / "front.json", state.generation, state.phase, records)
     return front
 
 
-def _finish(plan: Plan, state, validation_scores: dict, run_dir: Path, executor, baselines: dict | None) -> dict:
-    """Select ``best.json``, score it once on the test clips, write it; returns its objectives."""
+def _finish(ctx: _Context, state, run_info: dict) -> dict:
+    """Select ``best.json``, score it once on the test set, write it; returns its objectives."""
+    plan, phase = ctx.plan, ctx.plan.phases[state.phase]
     front = engine.front_of(state)
     if not front:
-        raise RecipeError(f"{run_dir}: every program failed to evaluate; see history.parquet's error column")
-    best, values = _select(front, plan.recipe.objectives.select)
+        raise RecipeError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
+    best, values = _select(front, _criterion(plan, phase))
     extra: dict = {}
-    if plan.clips.test:
-        (result,) = executor.evaluate([best], "test")
-        extra["test"] = _scores([result.F, result.Y, result.rmse_forward, result.rmse_yaw])
-    if baselines:
-        extra["baselines"] = {which: scores for which, scores in baselines.items() if which != "fitted"}
-    record = _program_record(plan, best, values, validation_scores.get(best.hash), state.generation, run_dir, extra)
-    record.save(run_dir / "best.json")
+    if "test" in phase.specs:
+        (result,) = ctx.executor.evaluate([best], phase.key("test"))
+        extra["test"] = _named((*phase.objectives, *phase.details),
+                               [result.objectives[n] for n in phase.objectives] +
+                               [result.details.get(d, math.nan) for d in phase.details])
+        extra["test_parts"] = result.parts
+    if phase.baselines:
+        extra["baselines"] = {which: scores for which, scores in phase.baselines.items() if which != "fitted"}
+    record = _program_record(ctx, state, best, values, extra)
+    record.save(ctx.run_dir / "best.json")
     return dict(record.objectives)
 
 
-def compute_baselines(plan: Plan) -> dict | None:
-    """The constant predictor and ridge BC fitted on the training clips, scored on every set."""
-    if not plan.recipe.baselines.enabled:
-        return None
-    from imitgp.evaluate.baselines import fit_baselines
-
-    clips = load_clips(plan.clips)
-    fitted = fit_baselines(clips["train"], ridge_width=plan.recipe.baselines.ridge_width,
-                           limits=plan.clips.limits)
-    out: dict = {"fitted": fitted.describe()}
-    for which, chosen in clips.items():
-        if chosen:
-            out[which] = {name: {k: _finite_or_none(v) for k, v in scores.items()}
-                          for name, scores in fitted.scores(chosen).items()}
-    return out
-
-
-def _report(progress, state, plan: Plan, evaluated: int, started: float, migrated: bool,
-            first_generation: int = 0) -> None:
-    if progress is None:
+def _report(ctx: _Context, state, migrated: bool) -> None:
+    if ctx.progress is None:
         return
-    elapsed = time.perf_counter() - started
+    plan = ctx.plan
+    phase = plan.phases[state.phase]
+    elapsed = time.perf_counter() - ctx.started
     total = plan.recipe.total_generations
-    done = max(state.generation - first_generation, 1)  # generations run in this session
+    done = max(state.generation - ctx.first_generation, 1)  # generations run in this session
+    count = len(phase.objectives)
     best = []
     for island in state.islands:
         finite = island.objectives[np.isfinite(island.objectives).all(axis=1)]
-        best.append((float(finite[:, 0].min()), float(finite[:, 1].min())) if len(finite) else
-                    (math.nan, math.nan))
+        best.append(tuple(float(v) for v in finite[:, :count].min(axis=0)) if len(finite) else (math.nan,) * count)
     left = elapsed / done * (total - state.generation) if state.generation else math.nan
-    progress(GenerationReport(state.generation, total, plan.recipe.phase_of(state.generation), best,
-                              len(state.archive), evaluated / elapsed if elapsed > 0 else 0.0, left,
-                              len(engine.front_of(state)),
-                              state.best_validation if math.isfinite(state.best_validation) else None,
-                              migrated, _targets(plan)))
+    ctx.progress(GenerationReport(state.generation, total, state.phase, phase.objectives, best, state.evaluations,
+                                  ctx.evaluated / elapsed if elapsed > 0 else 0.0, left, len(engine.front_of(state)),
+                                  state.best_validation if math.isfinite(state.best_validation) else None,
+                                  migrated, _targets(phase)))
 
 
-def _targets(plan: Plan) -> dict | None:
-    baselines = plan.baselines or {}
+def _targets(phase: PhasePlan) -> dict | None:
+    baselines = phase.baselines or {}
     for which in ("validation", "train"):
         if baselines.get(which):
             return {"set": which, **baselines[which]}
     return None
-
-
-def load_front(run_dir: str | os.PathLike) -> list[Program]:
-    """The programs of a run's ``front.json``."""
-    path = Path(run_dir) / "front.json"
-    if not path.is_file():
-        raise RecipeError(f"{run_dir}: no front.json (not a run directory, or the run has not started)")
-    return [Program.from_json(p, f"{path}: program {i}") for i, p in enumerate(json.loads(path.read_text())["programs"])]
-

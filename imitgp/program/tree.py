@@ -474,11 +474,9 @@ class Program:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the program as JSON (atomically: a temporary file renamed)."""
-        path = Path(path)
-        partial = path.with_name(path.name + ".part")
-        partial.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        os.replace(partial, path)
-        return path
+        from imitgp._files import atomic_write_text
+
+        return atomic_write_text(path, json.dumps(self.to_json(), indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Program:

@@ -17,7 +17,7 @@ import numpy as np
 from imitgp.data.camera import Camera
 from imitgp.sim.world import World, load_world
 
-__all__ = ["map_image", "render_map", "render_view", "view_image"]
+__all__ = ["map_image", "render_map", "render_tracks", "render_view", "view_image"]
 
 _COLOURS = [(200, 80, 40), (40, 140, 40), (30, 60, 210), (160, 40, 160), (20, 150, 190),
             (120, 120, 20), (90, 90, 200), (40, 110, 140)]
@@ -28,7 +28,8 @@ def _world(world: str | Path | World) -> World:
 
 
 def map_image(world: str | Path | World, *, px_per_m: float = 100.0, expert: bool = False,
-              seed: int = 0) -> np.ndarray:
+              seed: int = 0, tracks: dict[str, np.ndarray] | None = None,
+              courses: tuple[str, ...] | None = None) -> np.ndarray:
     """Top-down BGR map of a world.
 
     Parameters
@@ -42,6 +43,11 @@ def map_image(world: str | Path | World, *, px_per_m: float = 100.0, expert: boo
         Also draw the trajectory the expert drives on each course.
     seed : int
         Seed of the expert's command noise.
+    tracks : dict of course name to float[N, 2+], optional
+        Paths (x, y in m) to draw over the map, each in its course's colour (a
+        program's trajectories: ``imitgp eval --world --plot``).
+    courses : tuple of str, optional
+        Draw only these courses (default: all).
     """
     w = _world(world)
     xmin, ymin, xmax, ymax = w.bounds()
@@ -68,9 +74,17 @@ def map_image(world: str | Path | World, *, px_per_m: float = 100.0, expert: boo
             xy = _expert_track(w, course, seed)
             poly = np.array([pt(x, y) for x, y in xy], np.int32)
             cv2.polylines(img, [poly], False, _COLOURS[k % len(_COLOURS)], 1, cv2.LINE_AA, shift)
+    colours = {c.name: _COLOURS[k % len(_COLOURS)] for k, c in enumerate(w.courses)}
+    for name, xy in (tracks or {}).items():
+        poly = np.array([pt(x, y) for x, y in np.asarray(xy)[:, :2]], np.int32)
+        cv2.polylines(img, [poly], False, colours.get(name, (0, 0, 0)), 2, cv2.LINE_AA, shift)
+        cv2.circle(img, tuple(int(v) for v in poly[-1]), int(w.robot.radius * px_per_m * 16),
+                   colours.get(name, (0, 0, 0)), 1, cv2.LINE_AA, shift)
     r_px = w.robot.radius * px_per_m
-    for k, course in enumerate(w.courses):
-        colour = _COLOURS[k % len(_COLOURS)]
+    for course in w.courses:
+        if courses is not None and course.name not in courses:
+            continue
+        colour = colours[course.name]
         sx, sy, yaw = course.start
         cv2.circle(img, pt(sx, sy), int(r_px * 16), colour, 2, cv2.LINE_AA, shift)
         tip = pt(sx + 1.6 * w.robot.radius * math.cos(yaw), sy + 1.6 * w.robot.radius * math.sin(yaw))
@@ -124,6 +138,26 @@ def render_view(world: str | Path | World, course: str, path: str | Path, *,
                 size: tuple[int, int] = (320, 160), hfov_deg: float = 100.0) -> np.ndarray:
     """Write the camera view at the start of ``course`` to the PNG ``path``; returns it."""
     img = view_image(world, course, size=size, hfov_deg=hfov_deg)
+    _write(path, img)
+    return img
+
+
+def render_tracks(world: str | Path | World, runs, path: str | Path, *, title: str = "",
+                  px_per_m: float = 100.0) -> np.ndarray:
+    """The map with each course's trajectory (``CourseRun``s of :func:`imitgp.sim.goal.drive`)
+    and a legend of reached / G / C per course, as the paper's Figs. 9-12; written to PNG."""
+    w = _world(world)
+    img = map_image(w, px_per_m=px_per_m, tracks={r.course: r.path for r in runs},
+                    courses=tuple(r.course for r in runs))
+    colours = {c.name: _COLOURS[k % len(_COLOURS)] for k, c in enumerate(w.courses)}
+    lines = [title] if title else []
+    lines += [f"{r.course}: {'reached in ' + format(r.time, '.1f') + ' s' if r.reached else 'not reached'}"
+              f", G {r.G:.1f}, C {r.C:.1f} s" for r in runs]
+    panel = np.full((18 * len(lines) + 8, img.shape[1], 3), 255, np.uint8)
+    for k, line in enumerate(lines):
+        colour = (0, 0, 0) if title and k == 0 else colours.get(runs[k - bool(title)].course, (0, 0, 0))
+        cv2.putText(panel, line, (6, 18 * k + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
+    img = np.vstack([panel, img])
     _write(path, img)
     return img
 

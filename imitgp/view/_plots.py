@@ -17,7 +17,8 @@ import numpy as np
 from imitgp.errors import ImitgpError
 
 if TYPE_CHECKING:
-    from imitgp.view.report import ClipCommands, RunRecord
+    from imitgp.evolve.rundir import RunRecord
+    from imitgp.view.report import ClipCommands
 
 __all__ = [
     "COMMANDS_ROW_INCHES",
@@ -40,8 +41,14 @@ RECORDED = "#222222"
 EVOLVED = "#d62728"
 VALIDATION = "#000000"  # dashed: apart from the islands (tab10) and "all" (wide gray)
 ALL = "#000000"
-F_LABEL = "F: forward error (cm/s)"
-Y_LABEL = "Y: yaw error (deg/s)"
+LABELS = {"F": "F: forward error (cm/s)", "Y": "Y: yaw error (deg/s)", "G": "G: goal reaching (s)",
+          "C": "C: contact time (s)", "size": "size (nodes)"}
+F_LABEL, Y_LABEL = LABELS["F"], LABELS["Y"]
+
+
+def label(name: str) -> str:
+    """An objective's axis label with its unit."""
+    return LABELS.get(name, name)
 
 
 def figure_pixels(name: str, clips: int = 0) -> tuple[int, int]:
@@ -120,16 +127,18 @@ def _colors(plt: Any, generations: list[int], last: int) -> dict[int, Any]:
 
 def _draw_fronts(ax: Any, fronts: list, generations: list[int], colors: dict, *, legend: bool) -> bool:
     drawn = False
+    by_generation = {f.generation: f for f in fronts}
+    fronts = by_generation
     for g in generations:
         front = fronts[g]
         if not len(front):
             continue
-        ax.step(front.F, front.Y, where="post", color=colors[g], alpha=0.6, linewidth=1.2)
-        ax.plot(front.F, front.Y, "o", color=colors[g], markersize=5, markeredgecolor="white",
+        ax.step(front.x, front.y, where="post", color=colors[g], alpha=0.6, linewidth=1.2)
+        ax.plot(front.x, front.y, "o", color=colors[g], markersize=5, markeredgecolor="white",
                 markeredgewidth=0.5, label=f"generation {g} ({len(front)})")
         drawn = True
     values = [fronts[g] for g in generations if len(fronts[g])]
-    for axis, column in (("x", "F"), ("y", "Y")):
+    for axis, column in (("x", "x"), ("y", "y")):
         _log_scale(ax, axis, np.concatenate([getattr(f, column) for f in values]) if values else np.ones(1))
     ax.grid(True, which="major", alpha=0.35)
     ax.grid(True, which="minor", alpha=0.12)
@@ -138,75 +147,93 @@ def _draw_fronts(ax: Any, fronts: list, generations: list[int], colors: dict, *,
     return drawn
 
 
-def _mark_best(ax: Any, record: RunRecord) -> None:
+def _mark_best(ax: Any, record: RunRecord, names: tuple[str, str], phase: int) -> None:
     best = record.best
-    if best is None:
+    if best is None or phase != record.last_phase.index:
         return
-    F, Y = best.objectives.get("F"), best.objectives.get("Y")
-    if isinstance(F, (int, float)) and isinstance(Y, (int, float)) and F > 0 and Y > 0:
-        ax.plot([F], [Y], "*", color="#ff7f0e", markersize=16, markeredgecolor="black", zorder=5,
-                label=f"best.json: F {F:.3g}, Y {Y:.3g}")
+    a, b = (best.objectives.get(n) for n in names)
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and a > 0 and b > 0:
+        ax.plot([a], [b], "*", color="#ff7f0e", markersize=16, markeredgecolor="black", zorder=5,
+                label=f"best.json: {names[0]} {a:.3g}, {names[1]} {b:.3g}")
 
 
-def fronts_figure(record: RunRecord, path: Path) -> Path:
-    """The all-island front at a few generations, coloured by generation (Fig. 6)."""
+def _phase_generations(record: RunRecord, phase: int | None) -> tuple[int, list[int]]:
+    info = record.phase(phase)
+    span = info.last - info.first
+    return info.last, [info.first + g for g in pick_generations(span)]
+
+
+def _phase_title(record: RunRecord, phase: int | None) -> str:
+    if len(record.phases) < 2:
+        return ""
+    info = record.phase(phase)
+    return f" (phase {info.index + 1}: {info.evaluation}, generations {info.first}-{info.last})"
+
+
+def fronts_figure(record: RunRecord, path: Path, phase: int | None = None) -> Path:
+    """The all-island front at a few generations of a phase, coloured by generation (Fig. 6)."""
     plt = _pyplot()
-    fronts = record.fronts()
-    last = int(record.generations[-1])
-    generations = pick_generations(last)
+    info = record.phase(phase)
+    fronts = record.fronts(phase=info.index)
+    last, generations = _phase_generations(record, info.index)
     fig, ax = plt.subplots(figsize=SIZES["fronts"], layout="constrained")
     drawn = _draw_fronts(ax, fronts, generations, _colors(plt, generations, last), legend=False)
-    _mark_best(ax, record)
+    names = fronts[0].names if fronts else info.objectives[:2]
+    _mark_best(ax, record, names, info.index)
     if drawn:
         fig.legend(title="all-island front\nat (members)", fontsize=9, title_fontsize=9, loc="outside right upper")
     else:
         ax.text(0.5, 0.5, "no program evaluated successfully", ha="center", transform=ax.transAxes)
     name = record.info.get("name") or record.path.name
     ax.set_title(f"Pareto fronts by generation, all {len(record.islands)} islands: {name} "
-                 f"({record.evaluations} evaluations)")
-    ax.set_xlabel(F_LABEL + ", log")
-    ax.set_ylabel(Y_LABEL + ", log")
+                 f"({record.evaluations} evaluations){_phase_title(record, info.index)}")
+    ax.set_xlabel(label(names[0]) + ", log")
+    ax.set_ylabel(label(names[1]) + ", log")
     return _save(fig, path)
 
 
-def island_fronts_figure(record: RunRecord, path: Path) -> Path:
+def island_fronts_figure(record: RunRecord, path: Path, phase: int | None = None) -> Path:
     """One panel per island, the same generations, shared axes."""
     plt = _pyplot()
     islands = record.islands
-    last = int(record.generations[-1])
-    generations = pick_generations(last)
+    info = record.phase(phase)
+    last, generations = _phase_generations(record, info.index)
     colors = _colors(plt, generations, last)
     columns = min(len(islands), 2 if len(islands) <= 4 else 3)
     rows = math.ceil(len(islands) / columns)
     fig, axes = plt.subplots(rows, columns, figsize=SIZES["fronts_by_island"], layout="constrained",
                              sharex=True, sharey=True, squeeze=False)
+    names = info.objectives[:2] if len(info.objectives) > 1 else info.objectives * 2
     for ax, island in zip(axes.flat, islands):
-        _draw_fronts(ax, record.fronts(island), generations, colors, legend=False)
+        _draw_fronts(ax, record.fronts(island, phase=info.index), generations, colors, legend=False)
         ax.set_title(f"island {island}", fontsize=10)
     for ax in axes.flat[len(islands):]:
         ax.set_visible(False)
     for ax in axes[-1]:
-        ax.set_xlabel(F_LABEL)
+        ax.set_xlabel(label(names[0]))
     for ax in axes[:, 0]:
-        ax.set_ylabel(Y_LABEL)
+        ax.set_ylabel(label(names[1]))
     handles = [plt.Line2D([], [], marker="o", color=colors[g], linestyle="-", label=f"generation {g}")
                for g in generations]
     fig.legend(handles=handles, loc="outside right upper", fontsize=9, title="front at")
-    fig.suptitle("Pareto fronts by island (individuals first evaluated there; log-log)")
+    fig.suptitle("Pareto fronts by island (individuals first evaluated there; log-log)"
+                 + _phase_title(record, info.index))
     return _save(fig, path)
 
 
-def objectives_figure(record: RunRecord, path: Path) -> Path:
-    """Best F and best Y over generations: each island, all islands, validation."""
-    from imitgp.view.report import ALL_ISLANDS
+def objectives_figure(record: RunRecord, path: Path, phase: int | None = None) -> Path:
+    """Each objective's best over a phase's generations: each island, all islands, validation."""
+    from imitgp.evolve.rundir import ALL_ISLANDS
 
     plt = _pyplot()
-    curves = record.curves()
+    curves = record.curves(phase)
     gens = curves.generations
-    fig, axes = plt.subplots(1, 2, figsize=SIZES["objectives"], layout="constrained")
+    fig, axes = plt.subplots(1, len(curves.names), figsize=SIZES["objectives"], layout="constrained",
+                             squeeze=False)
+    axes = axes[0]
     cmap = plt.get_cmap("tab10")
-    for ax, best, validation, label in ((axes[0], curves.best_F, curves.validation_F, F_LABEL),
-                                        (axes[1], curves.best_Y, curves.validation_Y, Y_LABEL)):
+    for ax, name in zip(axes, curves.names):
+        best, validation, title = curves.best[name], curves.validation[name], label(name)
         # All islands underneath, wide and light, so an island on it stays visible.
         ax.plot(gens, best[ALL_ISLANDS], color=ALL, linewidth=5.0, alpha=0.3, label="all islands", zorder=1)
         for k, island in enumerate(record.islands):
@@ -218,13 +245,14 @@ def objectives_figure(record: RunRecord, path: Path) -> Path:
         if (values > 0).any():
             _log_scale(ax, "y", values)
         ax.set_xlabel("generation")
-        ax.set_ylabel(f"lowest {label}")
+        ax.set_ylabel(f"lowest {title}")
         ax.grid(True, which="both", alpha=0.3)
-        ax.set_xlim(gens[0], max(gens[-1], 1))
-    fig.legend(*axes[1].get_legend_handles_labels(), loc="outside right upper", fontsize=9)
-    axes[0].set_title("best F so far")
-    axes[1].set_title("best Y so far")
-    fig.suptitle(f"Objectives over generations (train clips{', and validation' if record.validation_clips else ''})")
+        ax.set_xlim(gens[0], max(gens[-1], gens[0] + 1))
+        ax.set_title(f"best {name} so far")
+    fig.legend(*axes[-1].get_legend_handles_labels(), loc="outside right upper", fontsize=9)
+    validated = any(np.isfinite(v).any() for v in curves.validation.values())
+    fig.suptitle(f"Objectives over generations (training set{', and validation' if validated else ''})"
+                 + _phase_title(record, phase))
     return _save(fig, path)
 
 

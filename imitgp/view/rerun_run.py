@@ -1,7 +1,9 @@
 """A whole run in Rerun: Pareto fronts and objectives on a ``generation`` timeline (DESIGN.md "Viewing").
 
-Read from the run directory (:func:`imitgp.view.report.load_run`); the fronts are
-reconstructed from ``history.parquet`` as that module's docstring says.
+Read from the run directory (:func:`imitgp.evolve.rundir.load_run`); the fronts are
+reconstructed from ``history.parquet`` as that module's docstring says. The fronts
+are those of the last phase (its objectives: F and Y for imitation, G and C for goal
+reaching); the objective curves are every phase's.
 
 Entity layout (timeline ``generation``, a sequence from 0):
 
@@ -15,10 +17,10 @@ Entity layout (timeline ``generation``, a sequence from 0):
     the individuals evaluated on island i *at* the generation (small, faint);
 ``run/front/axes``
     static: the axes, decade ticks labelled in cm/s (F) and deg/s (Y);
-``run/objectives/best_F/<series>``, ``run/objectives/best_Y/<series>``
-    ``Scalars``: the lowest F (cm/s) and Y (deg/s) evaluated so far, series ``island_<i>``,
-    ``all``, and ``validation`` (the front's best on the validation clips);
-``run/objectives/median_F/island_<i>``, ``run/objectives/median_Y/island_<i>``
+``run/objectives/best_<objective>/<series>``
+    ``Scalars``: the lowest value of each objective (F, Y; G, C) evaluated so far, series
+    ``island_<i>``, ``all``, and ``validation`` (the front's best on the validation set);
+``run/objectives/median_<objective>/island_<i>``
     the median over the individuals evaluated at the generation;
 ``run/best``
     ``TextDocument`` (markdown) per generation: the lowest-Y individual so far: hash,
@@ -47,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from imitgp.errors import ImitgpError
-from imitgp.view.report import ALL_ISLANDS, Front, RunRecord, load_run
+from imitgp.evolve.rundir import ALL_ISLANDS, Front, RunRecord, load_run
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -103,7 +105,7 @@ def _island_color(island: int) -> tuple[int, int, int]:
 
 
 def front_positions(F: np.ndarray, Y: np.ndarray, scale: str = "log") -> np.ndarray:
-    """View coordinates of (F, Y) points: ``(log10 F, -log10 Y)`` or ``(F, -Y)``."""
+    """View coordinates of (a, b) objective points: ``(log10 a, -log10 b)`` or ``(a, -b)``."""
     F, Y = np.asarray(F, np.float64), np.asarray(Y, np.float64)
     if scale == "log":
         return np.stack([np.log10(np.maximum(F, _FLOOR)), -np.log10(np.maximum(Y, _FLOOR))], axis=1)
@@ -113,8 +115,9 @@ def front_positions(F: np.ndarray, Y: np.ndarray, scale: str = "log") -> np.ndar
 
 
 def _labels(front: Front) -> list[str]:
-    return [f"F {f:.4g} cm/s, Y {y:.4g} deg/s, size {s}, gen {b}, {h[:8]}"
-            for f, y, s, b, h in zip(front.F, front.Y, front.size, front.born, front.hashes)]
+    a, b = front.names
+    return [f"{a} {x:.4g}, {b} {y:.4g}, size {s}, gen {g}, {h[:8]}"
+            for x, y, s, g, h in zip(front.x, front.y, front.size, front.born, front.hashes)]
 
 
 def _staircase(positions: np.ndarray) -> np.ndarray:
@@ -132,8 +135,11 @@ def _log_axes(rr: Any, record: RunRecord, scale: str, recording: Any) -> None:
     everything = [f for island in [ALL_ISLANDS, *record.islands] for f in record.fronts(island) if len(f)]
     if not everything:
         return
-    F = np.concatenate([f.F for f in everything])
-    Y = np.concatenate([f.Y for f in everything])
+    F = np.concatenate([f.x for f in everything])
+    Y = np.concatenate([f.y for f in everything])
+    from imitgp.view._plots import label
+
+    names = everything[0].names
     if scale == "log":
         lo_x, hi_x = math.floor(np.log10(max(F.min(), _FLOOR))), math.ceil(np.log10(max(F.max(), _FLOOR)))
         lo_y, hi_y = math.floor(np.log10(max(Y.min(), _FLOOR))), math.ceil(np.log10(max(Y.max(), _FLOOR)))
@@ -156,14 +162,14 @@ def _log_axes(rr: Any, record: RunRecord, scale: str, recording: Any) -> None:
         [(x, -y0 + 2.5 * tick) for x, _ in x_ticks] + [(x0 - 2.5 * tick, -y) for y, _ in y_ticks]
         + [((x0 + x1) / 2, -y0 + 5 * tick), (x0 - 6 * tick, -(y0 + y1) / 2)],
         labels=[t for _, t in x_ticks] + [t for _, t in y_ticks]
-        + [f"F: forward error (cm/s){', log' if scale == 'log' else ''}",
-           f"Y: yaw error (deg/s){', log' if scale == 'log' else ''}"],
+        + [f"{label(names[0])}{', log' if scale == 'log' else ''}",
+           f"{label(names[1])}{', log' if scale == 'log' else ''}"],
         radii=[tick * 0.01], colors=[(200, 200, 200)], show_labels=True), static=True, recording=recording)
 
 
 def _log_front(rr: Any, entity: str, front: Front, scale: str, color: Sequence[int], radius: float,
                recording: Any, line: bool = False) -> None:
-    positions = front_positions(front.F, front.Y, scale) if len(front) else np.zeros((0, 2))
+    positions = front_positions(front.x, front.y, scale) if len(front) else np.zeros((0, 2))
     rr.log(entity, rr.Points2D(positions, colors=[color], radii=[radius], labels=_labels(front),
                                show_labels=False), recording=recording)
     if line:
@@ -176,18 +182,21 @@ def _number(value: float | None) -> str:
 
 
 def _best_text(record: RunRecord, best: Any, generation: int) -> str:
+    from imitgp.view._plots import label
+
     if best is None:
         return f"# Generation {generation}\n\nNo program evaluated successfully yet."
-    where = "all islands" if best.island == ALL_ISLANDS else f"island {best.island}"
-    lines = [f"# Generation {generation}: the lowest Y so far", "",
-             "| | F (cm/s) | Y (deg/s) |", "|---|---:|---:|",
-             f"| train clips | {_number(best.F)} | {_number(best.Y)} |"]
-    if best.validation is not None:
-        lines.append(f"| validation clips | {_number(best.validation[0])} | {_number(best.validation[1])} |")
-    lines += ["", f"hash `{best.hash}`, {best.size} nodes, evaluated at generation {best.born} on {where}."]
-    program = record.programs.get(best.hash)
+    where = "all islands" if best["island"] == ALL_ISLANDS else f"island {best['island']}"
+    names = list(best["objectives"])
+    lines = [f"# Generation {generation}: the best so far", "",
+             "| | " + " | ".join(label(n) for n in names) + " |", "|---|" + "---:|" * len(names),
+             "| training set | " + " | ".join(_number(best["objectives"][n]) for n in names) + " |"]
+    if best["validation"] is not None:
+        lines.append("| validation set | " + " | ".join(_number(best["validation"][n]) for n in names) + " |")
+    lines += ["", f"hash `{best['hash']}`, {best['size']} nodes, evaluated at generation {best['born']} on {where}."]
+    program = record.programs.get(best["hash"])
     if program is not None:
-        chosen = record.best is not None and record.best.hash == best.hash
+        chosen = record.best is not None and record.best.hash == best["hash"]
         lines += ["", "This is `best.json`." if chosen else "", "```text", program.pretty(), "```"]
     else:
         lines += ["", ("(Its tree is not kept: the run directory holds the programs of the last "
@@ -199,9 +208,12 @@ def _summary_text(record: RunRecord) -> str:
     from imitgp.view.report import _facts
 
     lines = ["# Run", "", "| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in _facts(record)]
-    lines += ["", ("Fronts: the non-dominated (F, Y) of the individuals evaluated up to each generation, "
-                  "per island (programs count on the island that first evaluated them) and over all "
-                  "islands. Positions are (log10 F, -log10 Y) in the log view: lower left is better.")]
+    a, b = (record.last_phase.objectives * 2)[:2] if len(record.last_phase.objectives) < 2 else \
+        record.last_phase.objectives[:2]
+    lines += ["", (f"Fronts: the non-dominated ({a}, {b}) of the individuals evaluated up to each generation of "
+                  "the last phase, per island (programs count on the island that first evaluated them) and "
+                  f"over all islands. Positions are (log10 {a}, -log10 {b}) in the log view: lower left is "
+                  "better.")]
     return "\n".join(lines)
 
 
@@ -209,19 +221,27 @@ def _selected_text(record: RunRecord) -> str:
     best = record.best
     if best is None:
         return "# best.json\n\nNot written yet: the run has not finished."
+    from imitgp.view._plots import label
+
     objectives = dict(best.objectives)
-    validation = objectives.get("validation") or {}
-    lines = ["# best.json (the selected controller)", "", "| | F (cm/s) | Y (deg/s) |", "|---|---:|---:|",
-             f"| train clips | {_number(objectives.get('F'))} | {_number(objectives.get('Y'))} |"]
-    if validation:
-        lines.append(f"| validation clips | {_number(validation.get('F'))} | {_number(validation.get('Y'))} |")
+    names = list(record.last_phase.objectives)
+    lines = ["# best.json (the selected controller)", "", "| | " + " | ".join(label(n) for n in names) + " |",
+             "|---|" + "---:|" * len(names),
+             "| training set | " + " | ".join(_number(objectives.get(n)) for n in names) + " |"]
+    for which in ("validation", "test"):
+        if objectives.get(which):
+            lines.append(f"| {which} set | " + " | ".join(_number(objectives[which].get(n)) for n in names) + " |")
     lines += ["", (f"{best.size} nodes, depth {best.depth}, hash `{best.hash}`, generation "
                   f"{best.provenance.get('generation', '—')}"), "", "```text", best.pretty(), "```"]
     return "\n".join(lines)
 
 
+UNITS = {"F": "cm/s", "Y": "deg/s", "G": "s", "C": "s"}
+
+
 def _series_styles(rr: Any, record: RunRecord, recording: Any) -> None:
-    for quantity, unit in (("F", "cm/s"), ("Y", "deg/s")):
+    names = [n for phase in record.phases for n in phase.objectives]
+    for quantity, unit in ((n, UNITS.get(n, "")) for n in dict.fromkeys(names)):
         for island in record.islands:
             rr.log(f"{OBJECTIVES}/best_{quantity}/island_{island}", rr.SeriesLines(
                 names=f"island {island} best {quantity} ({unit})", colors=_island_color(island), widths=1.5),
@@ -273,75 +293,82 @@ def log_run(run_dir: str | Path | RunRecord, recording: rr.RecordingStream | Non
     rr = _rerun()
     record = run_dir if isinstance(run_dir, RunRecord) else load_run(run_dir)
     h = record.history
-    gens = record.generations
     rr.log(RUN_SUMMARY, rr.TextDocument(_summary_text(record), media_type=rr.MediaType.MARKDOWN), static=True,
            recording=recording)
     rr.log(SELECTED, rr.TextDocument(_selected_text(record), media_type=rr.MediaType.MARKDOWN), static=True,
            recording=recording)
     _log_axes(rr, record, scale, recording)
+    last = record.last_phase
     radius = 0.012 if scale == "log" else None
     if radius is None:
-        spread = [f.F.max() for f in record.fronts() if len(f)]
+        spread = [f.x.max() for f in record.fronts() if len(f)]
         radius = 0.006 * (max(spread) if spread else 1.0)
-    fronts = {island: record.fronts(island) for island in [ALL_ISLANDS, *record.islands]}
-    train = h["set"] != "validation"
-    best_by_generation = record.best_by_generation()
-    for g in gens:
+    fronts = {island: {f.generation: f for f in record.fronts(island)} for island in [ALL_ISLANDS, *record.islands]}
+    a, b = (last.objectives * 2)[:2] if len(last.objectives) < 2 else last.objectives[:2]
+    train = (h["set"] != "validation") & (h["phase"] == last.index)
+    best_by_generation = {entry["generation"]: entry for entry in record.best_by_generation() if entry}
+    for g in record.phase_generations():
         rr.set_time(GENERATION, sequence=int(g), recording=recording)
         for island in record.islands:
             _log_front(rr, front_entity(island), fronts[island][g], scale, _island_color(island), radius, recording)
-            at = train & (h["island"] == island) & (h["generation"] == g) & np.isfinite(h["F"]) & np.isfinite(h["Y"])
+            at = train & (h["island"] == island) & (h["generation"] == g) & np.isfinite(h[a]) & np.isfinite(h[b])
             color = (*_island_color(island), 90)
             rr.log(f"{EVALUATED}/island_{island}", rr.Points2D(
-                front_positions(h["F"][at], h["Y"][at], scale), colors=[color], radii=[radius * 0.5]),
+                front_positions(h[a][at], h[b][at], scale), colors=[color], radii=[radius * 0.5]),
                 recording=recording)
         _log_front(rr, front_entity(ALL_ISLANDS), fronts[ALL_ISLANDS][g], scale, ALL_COLOR, radius * 1.4,
                    recording, line=True)
-        best = best_by_generation[g]
+        best = best_by_generation.get(int(g))
         if best is not None:
-            rr.log(f"{FRONT}/best", rr.Points2D(front_positions([best.F], [best.Y], scale), colors=[BEST_COLOR],
-                                                radii=[radius * 2.2], labels=[f"lowest Y: {best.Y:.4g} deg/s"],
+            values = best["objectives"]
+            rr.log(f"{FRONT}/best", rr.Points2D(front_positions([values[a]], [values[b]], scale), colors=[BEST_COLOR],
+                                                radii=[radius * 2.2], labels=[f"best: {a} {values[a]:.4g}, {b} "
+                                                                              f"{values[b]:.4g}"],
                                                 show_labels=False), recording=recording)
         rr.log(BEST, rr.TextDocument(_best_text(record, best, int(g)), media_type=rr.MediaType.MARKDOWN),
                recording=recording)
     _series_styles(rr, record, recording)
-    curves = record.curves()
-    for quantity, best_values, medians, validation in (
-            ("F", curves.best_F, curves.median_F, curves.validation_F),
-            ("Y", curves.best_Y, curves.median_Y, curves.validation_Y)):
-        for island in record.islands:
-            _send(rr, f"{OBJECTIVES}/best_{quantity}/island_{island}", gens, best_values[island], recording)
-            _send(rr, f"{OBJECTIVES}/median_{quantity}/island_{island}", gens, medians[island], recording)
-        _send(rr, f"{OBJECTIVES}/best_{quantity}/all", gens, best_values[ALL_ISLANDS], recording)
-        _send(rr, f"{OBJECTIVES}/best_{quantity}/validation", gens, validation, recording)
+    for phase in record.phases:
+        curves = record.curves(phase.index)
+        gens = curves.generations
+        for quantity in curves.names:
+            for island in record.islands:
+                _send(rr, f"{OBJECTIVES}/best_{quantity}/island_{island}", gens, curves.best[quantity][island],
+                      recording)
+                _send(rr, f"{OBJECTIVES}/median_{quantity}/island_{island}", gens,
+                      curves.median[quantity][island], recording)
+            _send(rr, f"{OBJECTIVES}/best_{quantity}/all", gens, curves.best[quantity][ALL_ISLANDS], recording)
+            _send(rr, f"{OBJECTIVES}/best_{quantity}/validation", gens, curves.validation[quantity], recording)
     rr.reset_time(recording=recording)
     return record
 
 
-def run_blueprint(*, extra_views: Sequence[Any] = ()) -> rrb.Blueprint:
+def run_blueprint(*, extra_views: Sequence[Any] = (), objectives: Sequence[str] = ("F", "Y")) -> rrb.Blueprint:
     """A layout: fronts (with the generation's offspring) | objectives | best program and facts.
 
-    ``extra_views`` (e.g. a trajectory view over ``world/...``) go below the fronts.
+    ``extra_views`` (e.g. a trajectory view over ``world/...``) go below the fronts;
+    ``objectives`` are the run's objective names (every phase's).
     """
     _rerun()
     import rerun.blueprint as rrb
 
+    names = list(dict.fromkeys(objectives))
+    front_names = ", ".join(f"{n} {UNITS.get(n, '')}".strip() for n in names[-2:])
     left = rrb.Vertical(
-        rrb.Spatial2DView(origin=f"/{FRONT}", name="Pareto fronts (F cm/s, Y deg/s; log; white: all islands)",
+        rrb.Spatial2DView(origin=f"/{FRONT}", name=f"Pareto fronts ({front_names}; log; white: all islands)",
                           contents=[f"+ /{FRONT}/**", f"+ /{EVALUATED}/**"], background=(20, 20, 24)),
         *extra_views,
     )
     middle = rrb.Vertical(
-        rrb.TimeSeriesView(origin=f"/{OBJECTIVES}/best_F", name="best F so far (cm/s)"),
-        rrb.TimeSeriesView(origin=f"/{OBJECTIVES}/best_Y", name="best Y so far (deg/s)"),
-        rrb.Horizontal(
-            rrb.TimeSeriesView(origin=f"/{OBJECTIVES}/median_F", name="median F of the offspring (cm/s)"),
-            rrb.TimeSeriesView(origin=f"/{OBJECTIVES}/median_Y", name="median Y of the offspring (deg/s)"),
-        ),
-        row_shares=[2, 2, 1],
+        *[rrb.TimeSeriesView(origin=f"/{OBJECTIVES}/best_{n}", name=f"best {n} so far ({UNITS.get(n, '')})")
+          for n in names],
+        rrb.Horizontal(*[rrb.TimeSeriesView(origin=f"/{OBJECTIVES}/median_{n}",
+                                            name=f"median {n} of the offspring ({UNITS.get(n, '')})")
+                         for n in names]),
+        row_shares=[2] * len(names) + [1],
     )
     right = rrb.Vertical(
-        rrb.TextDocumentView(origin=f"/{BEST}", name="lowest Y so far"),
+        rrb.TextDocumentView(origin=f"/{BEST}", name="best so far"),
         rrb.Tabs(rrb.TextDocumentView(origin=f"/{SELECTED}", name="best.json"),
                  rrb.TextDocumentView(origin=f"/{RUN_SUMMARY}", name="run")),
     )
@@ -366,7 +393,7 @@ def inspect_run(run_dir: str | Path, *, save: str | Path | None = None, spawn: b
     rr = _rerun()
     record = load_run(run_dir)
     target = None if spawn and save is None else Path(save) if save is not None else record.path / "run.rrd"
-    blueprint = run_blueprint()
+    blueprint = run_blueprint(objectives=[n for phase in record.phases for n in phase.objectives])
     recording = rr.RecordingStream(application_id, recording_id=f"run-{record.path.resolve()}")
     recording.set_log_time_enabled(False)  # the generation timeline only
     recording.set_log_tick_enabled(False)

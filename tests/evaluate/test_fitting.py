@@ -8,7 +8,7 @@ import pytest
 from imitgp.data import Camera
 from imitgp.data.reader import Clip
 from imitgp.evaluate import Controller, clip_context, run_batched
-from imitgp.evaluate.fitness import ImitationFitness
+from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions, linear_terms, moving_mean
 from imitgp.program.tree import Program, node
 from imitgp.program.types import Window
@@ -66,38 +66,38 @@ def test_moving_mean_is_temporal_regularize():
 
 def test_coefficients_fitted_recover_a_linear_law():
     clips = balance_clips()
-    fitness = ImitationFitness(clips, fit=FitOptions(coefficients=True, folds=0))
+    fitness = Imitation(clips, fit=FitOptions(coefficients=True, folds=0))
     unfitted = fitness(program(window(alpha=-3.0, alpha0=120.0)))
     fitted = fitness(program(window(alpha=-3.0, alpha0=120.0)), fit=True)
-    assert unfitted.Y > 100 and fitted.Y < 0.2  # a light ridge penalty: nearly exact
+    assert unfitted.objectives["Y"] > 100 and fitted.objectives["Y"] < 0.2  # a light ridge penalty: nearly exact
     tree = Program.from_json(fitted.program).trees["command"].children[1]
     assert tree.params["windows"][0].alpha == pytest.approx(0.4, rel=1e-2)
     assert tree.params["alpha0"] == pytest.approx(3.0, abs=0.3)
-    assert fitted.F == pytest.approx(unfitted.F)  # the forward constant has no terms to fit
+    assert fitted.objectives["F"] == pytest.approx(unfitted.objectives["F"])  # the forward constant has no terms to fit
 
 
 def test_scaling_fits_slope_and_offset_and_shows_them():
     clips = balance_clips(gain=0.4, offset=3.0)
-    fitness = ImitationFitness(clips, fit=FitOptions(scaling=True, folds=0))
+    fitness = Imitation(clips, fit=FitOptions(scaling=True, folds=0))
     # yaw tree = 2 x (L - R) + 10, so the truth is 0.2 x tree + 1
     fitted = fitness(program(window(alpha=2.0, alpha0=10.0)), fit=True)
     kept = Program.from_json(fitted.program)
     slope, offset = kept.scaling["yaw"]
     assert slope == pytest.approx(0.2, rel=1e-6) and offset == pytest.approx(1.0, abs=1e-6)
     assert kept.scaling["forward"] == (0.0, pytest.approx(30.0))  # a constant output: the mean
-    assert fitted.Y < 1e-6 and "yaw = 0.2 x tree + 1" in kept.pretty()
+    assert fitted.objectives["Y"] < 1e-6 and "yaw = 0.2 x tree + 1" in kept.pretty()
     # the stored program scores the same without fitting anything
-    assert ImitationFitness(clips)(kept).Y == pytest.approx(fitted.Y, abs=1e-9)
+    assert Imitation(clips)(kept).objectives["Y"] == pytest.approx(fitted.objectives["Y"], abs=1e-9)
 
 
 def test_an_alpha0_past_its_range_is_taken_by_the_scaling():
     clips = balance_clips(offset=500.0)  # far beyond alpha0's [-180, 180]
-    fitness = ImitationFitness(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0))
+    fitness = Imitation(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0))
     fitted = fitness(program(window()), fit=True)
     kept = Program.from_json(fitted.program)
     assert kept.trees["command"].children[1].params["alpha0"] == 180.0
     assert kept.scaling["yaw"][1] == pytest.approx(320.0, rel=1e-2)
-    assert fitted.Y < 0.2
+    assert fitted.objectives["Y"] < 0.2
 
 
 def test_out_of_fold_scores_are_honest_about_noise():
@@ -105,12 +105,12 @@ def test_out_of_fold_scores_are_honest_about_noise():
     noise_feature = node("windowsIntegralCompute", node("videoImage"), alpha0=0.0,
                          windows=(Window(0.1, 0.2, 0.0, 0.5, "+", 1.0), Window(0.3, 0.4, 0.5, 1.0, "+", 1.0)))
     candidate = program(node("add", window(), noise_feature))
-    in_sample = ImitationFitness(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0))
-    out_of_fold = ImitationFitness(clips, fit=FitOptions(coefficients=True, scaling=True, folds=4))
+    in_sample = Imitation(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0))
+    out_of_fold = Imitation(clips, fit=FitOptions(coefficients=True, scaling=True, folds=4))
     a, b = in_sample(candidate, fit=True), out_of_fold(candidate, fit=True)
-    assert b.Y > a.Y  # held-out clips are predicted worse than the clips a fit saw
+    assert b.objectives["Y"] > a.objectives["Y"]  # held-out clips are predicted worse than the clips a fit saw
     # the program kept is the fit on every clip: in sample it does better than its score
-    assert ImitationFitness(clips)(Program.from_json(b.program)).Y < b.Y
+    assert Imitation(clips)(Program.from_json(b.program)).objectives["Y"] < b.objectives["Y"]
 
 
 def test_an_unrelated_output_stays_the_training_mean():
@@ -120,7 +120,7 @@ def test_an_unrelated_output_stays_the_training_mean():
         clip.forward_cmps[:] = 30.0 + rng.normal(0, 0.5, len(clip))
     forward = node("windowsIntegralCompute", node("videoImage"), alpha0=0.0,
                    windows=(Window(0.1, 0.3, 0.0, 1.0, "+", 1.0),))
-    fitted = ImitationFitness(clips, fit=FitOptions(coefficients=True, scaling=True, folds=4))(
+    fitted = Imitation(clips, fit=FitOptions(coefficients=True, scaling=True, folds=4))(
         program(window(), forward=forward), fit=True)
     kept = Program.from_json(fitted.program).trees["command"].children[0]
     # one standard error: no consistent gain on held-out clips, so the constant
@@ -129,7 +129,7 @@ def test_an_unrelated_output_stays_the_training_mean():
 
 def test_fitted_features_are_what_the_streaming_controller_computes():
     clips = balance_clips(count=3)
-    fitted = Program.from_json(ImitationFitness(clips, fit=FitOptions(coefficients=True, scaling=True))(
+    fitted = Program.from_json(Imitation(clips, fit=FitOptions(coefficients=True, scaling=True))(
         program(node("add", window(node("gaussian", node("videoImage"), sigma=1.0)),
                      node("temporalRegularize", window(alpha0=0.0), n=2))), fit=True).program)
     clip = clips[0]

@@ -175,7 +175,7 @@ def test_non_finite_values_make_the_program_invalid_and_nothing_raises():
 
 
 def test_subtree_cache_keeps_filtered_image_subtrees_apart():
-    from imitgp.evaluate.fitness import ImitationFitness
+    from imitgp.evaluate.imitation import Imitation
 
     clip = synthetic_clip(frames=5)
     windows = (Window(0.0, 0.4, 0.1, 0.9, "-", 0.7),)
@@ -190,7 +190,7 @@ def test_subtree_cache_keeps_filtered_image_subtrees_apart():
 
     a = program(node("laplacian", node("videoImage")))
     b = program(node("sobel", node("videoImage"), orientation="V"))
-    fresh = ImitationFitness([clip])(b).Y
-    shared = ImitationFitness([clip])
+    fresh = Imitation([clip])(b).objectives["Y"]
+    shared = Imitation([clip])
     shared(a)
-    assert shared(b).Y == fresh  # the command subtree's value depends on b's detection tree
+    assert shared(b).objectives["Y"] == fresh  # the command subtree's value depends on b's detection tree

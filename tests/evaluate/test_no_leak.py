@@ -17,7 +17,7 @@ from imitgp.data import Camera, Dataset, DatasetWriter
 from imitgp.evaluate import clip_context, run_batched
 from imitgp.evaluate.baselines import fit_baselines
 from imitgp.evaluate.context import rotation_source, rotations
-from imitgp.evaluate.fitness import ImitationFitness
+from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions
 from imitgp.evaluate.objectives import imitation_score
 from imitgp.evaluate.scoring import score, score_live
@@ -69,9 +69,9 @@ def test_a_program_copying_the_previous_command_learns_nothing(tmp_path):
         clips = [ds.clip(c) for c in ds.clips]
     assert rotation_source(clips[0]) == "visual"  # no odometry: the images' own rotation
     fit = FitOptions(coefficients=True, scaling=True, folds=0)
-    fitted = ImitationFitness(clips, fit=fit)(copy_the_rotation(), fit=True)
+    fitted = Imitation(clips, fit=fit)(copy_the_rotation(), fit=True)
     constant = fit_baselines(clips).scores(clips)["constant"]
-    assert fitted.valid and fitted.Y >= 0.98 * constant["Y"], (fitted.Y, constant["Y"])
+    assert fitted.valid and fitted.objectives["Y"] >= 0.98 * constant["Y"], (fitted.objectives["Y"], constant["Y"])
 
     # the same program, de-rotated by the recorded previous command as before: it copies it
     scores = []
@@ -111,8 +111,8 @@ def test_batched_scores_equal_the_streaming_controllers_for_random_programs(tmp_
             continue
         live, faults = score_live(program, clips)
         assert faults == 0
-        assert live.Y == pytest.approx(batched.Y, rel=1e-6, abs=1e-6)
-        assert live.F == pytest.approx(batched.F, rel=1e-6, abs=1e-6)
+        assert live.objectives["Y"] == pytest.approx(batched.objectives["Y"], rel=1e-6, abs=1e-6)
+        assert live.objectives["F"] == pytest.approx(batched.objectives["F"], rel=1e-6, abs=1e-6)
         compared += 1
     assert compared >= 20
 
@@ -121,7 +121,7 @@ def test_fitted_programs_run_the_same_live(tmp_path):
     clips = _moving_clips(tmp_path, odometry=False)
     grammar = load_grammar(GRAMMAR_DIR / "command.toml")
     rng = np.random.default_rng(9)
-    fitness = ImitationFitness(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0),
+    fitness = Imitation(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0),
                                limits={"forward": (-50.0, 50.0), "yaw": (-30.0, 30.0)})
     compared = 0
     for _ in range(30):
@@ -131,7 +131,7 @@ def test_fitted_programs_run_the_same_live(tmp_path):
         fitted = Program.from_json(evaluation.program)
         assert fitted.limits == {"forward": (-50.0, 50.0), "yaw": (-30.0, 30.0)}
         live, _ = score_live(fitted, clips)
-        assert live.Y == pytest.approx(evaluation.Y, rel=1e-6, abs=1e-6)
+        assert live.objectives["Y"] == pytest.approx(evaluation.objectives["Y"], rel=1e-6, abs=1e-6)
         compared += 1
     assert compared >= 15
 

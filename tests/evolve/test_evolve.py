@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from imitgp.data import Dataset
-from imitgp.evaluate.fitness import ImitationFitness
+from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions
 from imitgp.evolve.run import evolve
 from imitgp.program.tree import Program
@@ -38,18 +38,18 @@ def test_evolution_learns_a_brightness_balance(tmp_path, balance_dataset):
     assert info["status"] == "finished" and len(info["validation_clips"]) == 2
     baseline = constant_predictor_y(balance_dataset, info["validation_clips"])
     with Dataset.open(balance_dataset) as ds:
-        held_out = ImitationFitness([ds.clip(n) for n in info["validation_clips"]])(best)
+        held_out = Imitation([ds.clip(n) for n in info["validation_clips"]])(best)
     assert held_out.valid
     # a constant is far from the balance; evolution finds the left/right window contrast
-    assert held_out.Y < 0.3 * baseline, (held_out.Y, baseline, best.pretty())
+    assert held_out.objectives["Y"] < 0.3 * baseline, (held_out.objectives["Y"], baseline, best.pretty())
     # the training Y is out of fold: refitting best.json the same way gives it again
     with Dataset.open(balance_dataset) as ds:
         train = [ds.clip(n) for n in info["train_clips"]]
     options = FitOptions(coefficients=True, scaling=True, folds=info["learning"]["folds"])
-    refit = ImitationFitness(train, fit=options, limits=best.limits)(best, fit=True)
-    assert best.objectives["Y"] == pytest.approx(refit.Y, rel=1e-6)
+    refit = Imitation(train, fit=options, limits=best.limits)(best, fit=True)
+    assert best.objectives["Y"] == pytest.approx(refit.objectives["Y"], rel=1e-6)
     # in-sample it does at least as well as out of fold
-    assert ImitationFitness(train)(best).Y <= best.objectives["Y"] * (1 + 1e-9)
+    assert Imitation(train)(best).objectives["Y"] <= best.objectives["Y"] * (1 + 1e-9)
 
 
 def test_run_directory_holds_what_the_design_says(tmp_path, balance_dataset):
@@ -59,7 +59,7 @@ def test_run_directory_holds_what_the_design_says(tmp_path, balance_dataset):
                                                "front.json", "best.json", "best-by-generation.jsonl"}
     per_generation = [json.loads(line) for line in (run / "best-by-generation.jsonl").read_text().splitlines()]
     assert [g["generation"] for g in per_generation] == [0, 1, 2, 3]
-    ys = [g["Y"] for g in per_generation]
+    ys = [g["objectives"]["Y"] for g in per_generation]
     assert ys == sorted(ys, reverse=True)  # elitist: the lowest Y never gets worse
     history = pq.read_table(run / "history.parquet").to_pydict()
     train = [i for i, s in enumerate(history["set"]) if s == "train"]
@@ -216,7 +216,7 @@ def test_a_recipe_with_pieces_and_a_test_set_scores_the_test_once(tmp_path, bala
     with Dataset.open(balance_dataset) as ds:
         pieces = [c for c in ds.cut(seconds=0.5) if c.name.startswith("b7/")]
         clips = [ds.clip(c) for c in pieces]
-    assert ImitationFitness(clips)(best).Y == pytest.approx(test["Y"])
+    assert Imitation(clips)(best).objectives["Y"] == pytest.approx(test["Y"])
     assert best.limits == {"forward": (-100.0, 100.0), "yaw": (-180.0, 180.0)}
 
 

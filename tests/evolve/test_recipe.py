@@ -53,7 +53,12 @@ def _recipe(tmp_path, text: str) -> Path:
     ("[evolution]\nislands = 0\n", r"\[evolution\] islands must be at least 1"),
     ("[structure]\nkind = 'fancy'\n", r"\[structure\] kind must be one of command, free, restricted"),
     ("[evolutoin]\n", r"evolutoin is not a key; did you mean evolution\?"),
-    ("[[phases]]\nevaluation = 'goal'\n", r"only imitation is available"),
+    ("[[phases]]\nevaluation = 'goals'\n", r"evaluation must be one of imitation, goal"),
+    ("[[phases]]\nevaluation = 'goal'\nworld = 'bookshelvs'\n", r"\[goal\] world: .*'bookshelvs' is not a built-in world or a file; did you mean bookshelves\?"),
+    ("[[phases]]\nevaluation = 'goal'\ncourses = ['z']\n", r"courses: world bookshelves has no course 'z'"),
+    ("[[phases]]\nevaluation = 'goal'\ncourse = ['a']\n", r"course is not a key; did you mean courses\?"),
+    ("[[phases]]\nevaluation = 'goal'\n[objectives]\nselect = 'Y'\n",
+     r"select 'Y' is not an objective of the last phase \(G, C\)"),
     ("[structure]\nseeds = ['nope.json']\n", r"\[structure\] seeds: .*nope.json does not exist"),
     ("[evolution]\ncrossover = 1.5\n", r"are probabilities"),
     ("[limits]\nyaw = [90.0, -90.0]\n", r"\[limits\] yaw must be \[lo, hi\] with lo < hi"),
@@ -109,7 +114,7 @@ def test_seed_of_another_structure_is_refused(tmp_path):
 
 
 def test_early_stopping_needs_validation_clips(tmp_path):
-    with pytest.raises(RecipeError, match="early_stopping needs validation clips"):
+    with pytest.raises(RecipeError, match="early_stopping needs a validation set in the last phase"):
         load_recipe(_recipe(tmp_path, "[objectives]\nearly_stopping = 3\n"))
 
 

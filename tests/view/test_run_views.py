@@ -76,7 +76,7 @@ def test_all_island_front_at_the_end_is_front_json(run_dir):
     last = record.fronts()[-1]
     stored = json.loads((run_dir / "front.json").read_text())["programs"]
     expected = sorted({(round(p["objectives"]["F"], 9), round(p["objectives"]["Y"], 9)) for p in stored})
-    assert sorted(zip(np.round(last.F, 9), np.round(last.Y, 9))) == expected
+    assert sorted(zip(np.round(last.x, 9), np.round(last.y, 9))) == expected
 
 
 def test_fronts_never_get_worse(run_dir):
@@ -86,8 +86,9 @@ def test_fronts_never_get_worse(run_dir):
         assert len(fronts) == GENERATIONS + 1
         for before, after in itertools.pairwise(fronts):
             # every point of the earlier front is weakly dominated by one of the later front
-            for f, y in zip(before.F, before.Y):
-                assert ((after.F <= f) & (after.Y <= y)).any()
+            assert before.names == after.names == ("F", "Y")
+            for f, y in zip(before.x, before.y):
+                assert ((after.x <= f) & (after.y <= y)).any()
 
 
 def test_not_a_run_directory_is_a_one_line_recipe_error(tmp_path):
@@ -110,7 +111,7 @@ def test_rrd_has_every_islands_front_on_each_generation(run_dir, rrd):
     for island in [ALL_ISLANDS, *record.islands]:
         generations, positions = _read(rrd, f"/{front_entity(island)}", "Points2D:positions")
         assert generations == list(range(GENERATIONS + 1))
-        expected = front_positions(record.fronts(island)[-1].F, record.fronts(island)[-1].Y)
+        expected = front_positions(record.fronts(island)[-1].x, record.fronts(island)[-1].y)
         np.testing.assert_allclose(np.asarray(positions[-1]), expected, rtol=1e-6)
 
 
@@ -137,8 +138,8 @@ def test_rrd_has_best_text_per_generation_and_the_final_tree(run_dir, rrd):
               for chunk in RrdReader(rrd).stream().filter(content="/run/selected", is_static=True)]
     assert any(best.pretty() in text for batch in static for row in batch for text in row)
     lowest_y = load_run(run_dir).best_by_generation()[-1]
-    assert lowest_y is not None and lowest_y.hash in texts[-1][0]
-    assert f"{lowest_y.Y:.4g}" in texts[-1][0]
+    assert lowest_y is not None and lowest_y["hash"] in texts[-1][0]
+    assert f"{lowest_y['objectives']['Y']:.4g}" in texts[-1][0]
 
 
 # -- the report ------------------------------------------------------------------------------
