@@ -57,6 +57,59 @@ def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, 
         print(best.pretty())
 
 
+def _inspect_course(path: Path, program, world: str, course: str | None, t_max: float | None, *, spawn: bool,
+                    save: Path | None, serve: bool, web_port: int, grpc_port: int, jpeg_quality: int,
+                    as_json: bool) -> None:
+    """A closed-loop course: the scores, or every node frame by frame with the path on the map."""
+    from imitgp.data.camera import Camera
+    from imitgp.evaluate.streaming import Controller
+    from imitgp.sim.env import SimWorld
+    from imitgp.sim.goal import drive
+
+    camera_info = program.camera or {}
+    size = (int(camera_info.get("width", 320)), int(camera_info.get("height", 160)))
+    sim = SimWorld(world, size=size, hfov_deg=float(camera_info.get("hfov_deg", 100.0)))
+    name = course or sim.courses[0]
+    sim.world.course(name)  # WorldError naming the known ones
+    limit = t_max if t_max is not None else sim.world.course(name).t_max
+    viewing = spawn or serve or save is not None
+    controller = Controller(program, sim.camera, keep=viewing, rotation="none")
+    outputs: list[dict] = []
+    run = drive(program, sim, name, t_max=limit, keep_frames=viewing, controller=controller,
+                on_step=(lambda c: outputs.append(dict(c.outputs))) if viewing else None)
+    if not viewing:
+        if as_json:
+            print(json.dumps({"program": str(path), "world": sim.world.name, **run.to_json()}, indent=2))
+        else:
+            print(program.pretty())
+            verdict = f"reached in {run.time:.1f} s" if run.reached else f"not reached in {run.time:.0f} s"
+            print(f"\n{sim.world.name} course {name}: {verdict}; G {run.G:.2f} s, C {run.C:.2f} s, closest "
+                  f"{run.d_min:.2f} m from the goal, {run.faults} faulty frames")
+        return
+    from imitgp.view.rerun_program import course_blueprint, log_course, open_recording
+
+    recording, url = open_recording(program, save=save, spawn=spawn, serve=serve, web_port=web_port,
+                                    grpc_port=grpc_port, blueprint=course_blueprint(program),
+                                    recording_id=f"{program.hash}-{sim.world.name}-{name}")
+    if url:
+        info(f"serving the viewer at {url} (Ctrl-C to stop)")
+    log_course(program, run, outputs, sim.world, Camera.from_dict(sim.camera.to_dict()), recording=recording,
+               jpeg_quality=jpeg_quality or None)
+    recording.flush()
+    if serve:
+        import time
+
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+    recording.disconnect()
+    if save is not None:
+        info(f"wrote {save} ({save.stat().st_size / 1e6:.1f} MB, {len(run.frames)} frames of {sim.world.name} "
+             f"course {name}: {'reached' if run.reached else 'not reached'}, G {run.G:.1f}, C {run.C:.1f})")
+
+
 def inspect(
     program: Annotated[Path, typer.Argument(
         help="A program JSON (e.g. runs/x/best.json), or a run directory (runs/x) for its Pareto "
@@ -90,6 +143,16 @@ def inspect(
     jpeg_quality: Annotated[int, typer.Option(
         min=0, max=100, rich_help_panel="Viewer",
         help="JPEG quality of the logged images, used where it makes them smaller; 0: raw.")] = 85,
+    world: Annotated[str | None, typer.Option(
+        rich_help_panel="Closed loop",
+        help="Drive the program in this simulated world instead of replaying a dataset (a built-in "
+             "name or a world file); with --course.", show_default=False)] = None,
+    course: Annotated[str | None, typer.Option(
+        rich_help_panel="Closed loop", help="The course to drive (default: the world's first).",
+        show_default=False)] = None,
+    t_max: Annotated[float | None, typer.Option(
+        rich_help_panel="Closed loop", help="Time limit, s (default: the course's own).",
+        show_default=False)] = None,
 ) -> None:
     """Run a program on a dataset's clips: print its tree and scores, or show every node in Rerun.
 
@@ -103,6 +166,8 @@ def inspect(
       imitgp inspect runs/x/best.json --dataset demo.mcap
 
       imitgp inspect best.json --dataset demo.mcap --all --save best.rrd
+
+      imitgp inspect best.json --world bookshelves --course a --save run.rrd   (closed loop)
     """
     from imitgp.evaluate import clip_context, run_batched
     from imitgp.evaluate.context import rotation_source
@@ -119,6 +184,12 @@ def inspect(
     if all_clips and clip is not None:
         raise ImitgpError("inspect: give --clip NAME or --all, not both")
     loaded = Program.load(program)
+    if world is not None:
+        _inspect_course(program, loaded, world, course, t_max, spawn=spawn, save=save, serve=serve,
+                        web_port=web_port, grpc_port=grpc_port, jpeg_quality=jpeg_quality, as_json=as_json)
+        return
+    if course is not None or t_max is not None:
+        raise ImitgpError("inspect: --course and --t-max go with --world WORLD")
     viewing = spawn or serve or save is not None
     data = program_data(program, loaded, dataset=dataset, clips=[clip] if clip else [],
                         clip_seconds=clip_seconds, resize=resize, rotation=rotation)

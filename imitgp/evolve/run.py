@@ -664,7 +664,10 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     if not front:
         raise RecipeError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
     best, values = _select(front, _criterion(plan, phase))
-    extra: dict = {}
+    # its details (per-frame RMSEs, courses reached) and per clip or course, on the training set again
+    (again,) = ctx.executor.evaluate([best], phase.key("train"), fit=True)
+    extra: dict = {d: _finite_or_none(again.details.get(d, math.nan)) for d in phase.details}
+    extra["train_parts"] = again.parts
     if "test" in phase.specs:
         (result,) = ctx.executor.evaluate([best], phase.key("test"))
         extra["test"] = _named((*phase.objectives, *phase.details),

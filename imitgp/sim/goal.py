@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -108,11 +109,13 @@ class CourseRun:
 
 
 def drive(program: Program, sim: Simulator, course: str, *, t_max: float, camera=None,
-          keep_frames: bool = False, controller: Controller | None = None) -> CourseRun:
+          keep_frames: bool = False, controller: Controller | None = None,
+          on_step: Callable[[Controller], None] | None = None) -> CourseRun:
     """Drive ``course`` for at most ``t_max`` seconds with ``program``'s own commands.
 
     ``camera`` is the intrinsics of the simulator's images (``sim.camera`` by default);
-    ``controller`` may be given to look at its node outputs (``keep=True``) afterwards.
+    ``controller`` may be given (``keep=True`` to see its node outputs) and ``on_step`` is
+    called with it after every frame (the viewer collects the outputs there).
     """
     physics_dt, frame_dt = 1.0 / PHYSICS_HZ, 1.0 / CAMERA_HZ
     substeps = round(PHYSICS_HZ / CAMERA_HZ)
@@ -136,6 +139,8 @@ def drive(program: Program, sim: Simulator, course: str, *, t_max: float, camera
         forward, yaw = controller.step(image, frame_dt, rotation,
                                        (obs.target_distance_cm, obs.target_direction_deg))
         commands.append((forward, yaw))
+        if on_step is not None:
+            on_step(controller)
         command = Command.from_paper_units(forward, yaw)
         for _ in range(substeps):
             obs = sim.step(command, physics_dt)

@@ -17,7 +17,7 @@ import numpy as np
 from imitgp.data.camera import Camera
 from imitgp.sim.world import World, load_world
 
-__all__ = ["map_image", "render_map", "render_tracks", "render_view", "view_image"]
+__all__ = ["map_image", "map_pixels", "render_map", "render_tracks", "render_view", "view_image"]
 
 _COLOURS = [(200, 80, 40), (40, 140, 40), (30, 60, 210), (160, 40, 160), (20, 150, 190),
             (120, 120, 20), (90, 90, 200), (40, 110, 140)]
@@ -25,6 +25,24 @@ _COLOURS = [(200, 80, 40), (40, 140, 40), (30, 60, 210), (160, 40, 160), (20, 15
 
 def _world(world: str | Path | World) -> World:
     return load_world(world)
+
+
+_PAD = 0.3  # m of margin around the world on the map
+
+
+def _scale(w: World, px_per_m: float) -> float:
+    xmin, _, xmax, _ = w.bounds()
+    return min(px_per_m, 2000.0 / (xmax - xmin + 2 * _PAD))
+
+
+def map_pixels(world: str | Path | World, xy: np.ndarray, *, px_per_m: float = 100.0) -> np.ndarray:
+    """Map-image pixel coordinates (x right, y down) of world points ``xy`` (m), as
+    :func:`map_image` draws them at the same ``px_per_m``."""
+    w = _world(world)
+    xmin, _, _, ymax = w.bounds()
+    scale = _scale(w, px_per_m)
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    return np.stack([(xy[:, 0] - xmin + _PAD) * scale, (ymax + _PAD - xy[:, 1]) * scale], axis=1)
 
 
 def map_image(world: str | Path | World, *, px_per_m: float = 100.0, expert: bool = False,
@@ -51,8 +69,8 @@ def map_image(world: str | Path | World, *, px_per_m: float = 100.0, expert: boo
     """
     w = _world(world)
     xmin, ymin, xmax, ymax = w.bounds()
-    pad = 0.3
-    px_per_m = min(px_per_m, 2000.0 / (xmax - xmin + 2 * pad))
+    pad = _PAD
+    px_per_m = _scale(w, px_per_m)
     width = int((xmax - xmin + 2 * pad) * px_per_m)
     height = int((ymax - ymin + 2 * pad) * px_per_m)
     shift = 4

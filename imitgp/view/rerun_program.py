@@ -24,8 +24,9 @@ Entity layout (timelines ``frame``, a sequence, and ``time``, seconds):
     the program as a graph (node ids = paths, labels = node labels);
 ``scores/<clip>``, ``summary``
     F, Y and the RMSEs; a markdown summary (tree, scores table, colour legend);
-``world/trajectory``
-    reserved for simulated trajectories (not logged yet).
+``world/map``, ``world/trajectory``, ``world/robot``
+    closed loop (``imitgp inspect --world``): the world's map (static), the path driven
+    so far and the robot (a point and its heading) on each frame, in map pixels.
 
 :func:`program_blueprint` lays these out: camera and commands, the program's nodes from
 input to output, and the tree with the scores.
@@ -65,7 +66,11 @@ __all__ = [
     "RECORDED_COLOR",
     "SCORES",
     "SUMMARY",
+    "ROBOT",
     "TRAJECTORY",
+    "WORLD_MAP",
+    "course_blueprint",
+    "log_course",
     "TREE",
     "log_program",
     "log_summary",
@@ -83,7 +88,9 @@ PROGRAM = "program"
 TREE = "tree"
 SUMMARY = "summary"
 SCORES = "scores"
-TRAJECTORY = "world/trajectory"  # reserved for the simulator's trajectories
+TRAJECTORY = "world/trajectory"
+WORLD_MAP = "world/map"
+ROBOT = "world/robot"
 
 EVOLVED_COLOR = (230, 40, 40)  # Fig. 15: evolved red
 RECORDED_COLOR = (255, 205, 0)  # Fig. 15: recorded yellow
@@ -394,6 +401,48 @@ def log_program(program: Program, clip: Clip, result: BatchedResult, *, recordin
     return score
 
 
+def log_course(program: Program, run: Any, outputs: Sequence[Mapping[str, Any]], world: Any, camera: Any, *,
+               recording: rr.RecordingStream | None = None, jpeg_quality: int | None = DEFAULT_JPEG_QUALITY,
+               first_frame: int = 0) -> None:
+    """Log a closed-loop course: the camera, every node, the program's commands, and the robot's
+    path on the world's map (``run``: a :class:`~imitgp.sim.goal.CourseRun` with its frames;
+    ``outputs``: the controller's node outputs at each frame)."""
+    from imitgp.sim.render import map_image, map_pixels
+
+    rr = _rerun()
+    count = len(run.frames)
+    nan = np.full(count, np.nan)  # nothing recorded: the program drives
+    clip = Clip(run.course, np.stack(run.frames), np.arange(count, dtype=np.int64) * 100_000_000, nan, nan.copy(),
+                camera)
+    assembled: dict[str, Any] = {}
+    for path in outputs[0] if outputs else {}:
+        values = [step.get(path) for step in outputs]
+        first = values[0]
+        assembled[path] = values if isinstance(first, np.ndarray) and first.ndim >= 2 else np.asarray(values)
+    result = BatchedResult(run.commands[:, 0].copy(), run.commands[:, 1].copy(), outputs=assembled)
+    log_program(program, clip, result, recording=recording, jpeg_quality=jpeg_quality, first_frame=first_frame)
+    image = map_image(world, tracks={run.course: run.path}, courses=(run.course,))
+    rr.log(WORLD_MAP, rr.Image(image[:, :, ::-1]), static=True, recording=recording)
+    pixels = map_pixels(world, run.path[:, :2])
+    heading = np.stack([np.cos(run.path[:, 2]), -np.sin(run.path[:, 2])], axis=1) * 20.0
+    for k in range(count):
+        rr.set_time("frame", sequence=first_frame + k, recording=recording)
+        rr.set_time("time", duration=k / 10.0, recording=recording)
+        rr.log(TRAJECTORY, rr.LineStrips2D([pixels[: k + 1]], colors=[EVOLVED_COLOR], radii=[1.5]),
+               recording=recording)
+        rr.log(ROBOT, rr.Arrows2D(origins=[pixels[k]], vectors=[heading[k]], colors=[(255, 255, 255)],
+                                  radii=[2.0]), recording=recording)
+    verdict = f"reached in {run.time:.1f} s" if run.reached else f"not reached in {run.time:.0f} s"
+    rr.log(SUMMARY, rr.TextDocument("\n".join([
+        f"# {run.course}: {verdict}", "", "| G (s) | C (s) | closest to the goal (m) | faulty frames |",
+        "|---:|---:|---:|---:|", f"| {run.G:.2f} | {run.C:.2f} | {run.d_min:.2f} | {run.faults} |", "",
+        "Formula (2): G is the time to the goal, else t_max + d_min / 0.1 m/s; C the time within 18 cm "
+        "of an obstacle. The red arrow over the camera is the program's command (x = -yaw, y = forward).",
+        "", "```text", program.pretty(), "```"]), media_type=rr.MediaType.MARKDOWN), static=True,
+        recording=recording)
+    rr.reset_time(recording=recording)
+
+
 def _number(value: float) -> str:
     return "—" if value is None or not math.isfinite(value) else f"{value:.4g}"
 
@@ -421,6 +470,15 @@ def log_summary(program: Program, scores: Sequence[ClipScore], *, errors: Mappin
     lines += ["", legend, "", "```text", program.pretty(), "```"]
     rr.log(SUMMARY, rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True,
            recording=recording)
+
+
+def course_blueprint(program: Program) -> rrb.Blueprint:
+    """The program layout with the world's map and the robot's path below the tree."""
+    _rerun()
+    import rerun.blueprint as rrb
+
+    return program_blueprint(program, extra_views=[
+        rrb.Spatial2DView(origin="/world", name="world: path driven, robot")])
 
 
 def program_blueprint(program: Program, *, extra_views: Sequence[Any] = ()) -> rrb.Blueprint:

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -233,3 +234,76 @@ def test_cli_set_overrides_recipe_values_and_is_checked(tmp_path, balance_datase
     bad = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "s",
                           "--set", "learning.fold=0"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "did you mean folds" in bad.stderr and len(bad.stderr.splitlines()) == 1
+
+
+GOAL_RECIPE = """
+name = "goal"
+[structure]
+kind = "restricted"
+max_depth = 5
+max_size = 12
+[goal]
+world = "bookshelves"
+courses = ["a", "d"]
+t_max = 12
+size = [64, 32]
+{phases}
+[evolution]
+islands = 2
+population = 6
+migration_interval = 2
+migrants = 1
+seed = 4
+[executor]
+kind = "{executor}"
+workers = {workers}
+"""
+
+
+def _goal_recipe(directory, name, phases, executor="serial", workers=1):
+    path = directory / name
+    path.write_text(GOAL_RECIPE.format(phases=phases, executor=executor, workers=workers))
+    return path
+
+
+def test_a_goal_phase_gives_the_same_front_serial_and_pooled(tmp_path):
+    phases = '[[phases]]\nevaluation = "goal"\ngenerations = 2\n'
+    serial = evolve(_goal_recipe(tmp_path, "s.toml", phases), out=tmp_path / "s")
+    pooled = evolve(_goal_recipe(tmp_path, "p.toml", phases, "process", 2), out=tmp_path / "p")
+    front = lambda run: [(p["provenance"]["hash"], p["objectives"]["G"], p["objectives"]["C"])
+                         for p in json.loads((run / "front.json").read_text())["programs"]]
+    assert front(serial) == front(pooled) and front(serial)
+    info = json.loads((serial / "run.json").read_text())
+    assert info["phases"][0]["objectives"] == ["G", "C"] and info["phases"][0]["train"]["courses"] == ["a", "d"]
+    history = pq.read_table(serial / "history.parquet").to_pydict()
+    assert {"G", "C", "reached"} <= set(history) and "F" not in history
+
+
+def test_two_phase_evolution_imitates_then_reaches_the_goal(tmp_path):
+    # 5.2: imitation of the expert's bookshelves demonstrations, then goal reaching
+    demos = Path(__file__).resolve().parents[2] / "datasets" / "bookshelves-demos.mcap"
+    phases = (f'[[phases]]\nevaluation = "imitation"\ngenerations = 2\npath = "{demos}"\nclips = ["000-*"]\n'
+              'size = [64, 32]\n[[phases]]\nevaluation = "goal"\ngenerations = 2\n')
+    run = evolve(_goal_recipe(tmp_path, "two.toml", phases), out=tmp_path / "two")
+    info = json.loads((run / "run.json").read_text())
+    assert [p["evaluation"] for p in info["phases"]] == ["imitation", "goal"]
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    phase = np.asarray(history["phase"])
+    generation = np.asarray(history["generation"])
+    train = np.asarray(history["set"]) == "train"
+    # the imitation phase scores F and Y; at generation 2 the whole population is re-evaluated by G and C
+    assert np.isfinite(np.asarray(history["F"])[train & (phase == 0)]).any()
+    assert np.isnan(np.asarray(history["G"])[train & (phase == 0)]).all()
+    boundary = train & (phase == 1) & (generation == 2)
+    assert boundary.sum() >= 6 and np.isfinite(np.asarray(history["G"])[boundary]).all()
+    best = Program.load(run / "best.json")
+    assert set(best.objectives) >= {"G", "C", "reached"} and best.provenance["evaluation"] == "goal"
+    # better than the hand-designed flow-balance controller on the learning courses, on G or C
+    from imitgp.sim.goal import GoalSpec
+
+    reference = Program.load(Path(__file__).resolve().parents[2] / "recipes" / "programs" /
+                             "reference-flow-balance.json")
+    spec = GoalSpec(world="bookshelves", courses=("a", "d"), t_max=12.0, size=(64, 32))
+    mine, theirs = spec.build()(best), spec.build()(reference)
+    assert mine.objectives["G"] < theirs.objectives["G"] or mine.objectives["C"] < theirs.objectives["C"]
+    assert mine.objectives["G"] == pytest.approx(best.objectives["G"])
