@@ -127,6 +127,11 @@ def summary(best: dict, run_info: dict, run_dir: Path) -> str:
     lines = [f"done: {run_dir}/best.json ({objectives['size']} nodes; {where})", score_table(rows, columns)]
     if folds >= 2:
         lines.append(f"* out of fold: each training clip predicted by the fit on the others ({folds} folds)")
+    driven = objectives.get("test_world")
+    if driven:
+        courses = driven.get("courses") or []
+        lines.append(f"closed loop in {driven['world']}: goal reached on {sum(c['reached'] for c in courses)} of "
+                     f"{len(courses)} courses, G {driven['G']:.1f} s, C {driven['C']:.1f} s (formula 2)")
     if imitation:
         lines.append("F, Y: formula (3) per clip, mean over clips; RMSE: per frame, pooled. constant: training "
                      "means; ridge: ridge regression on downsampled pixels (docs/learning.md)")

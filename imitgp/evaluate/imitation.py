@@ -61,6 +61,9 @@ TABLE: dict[str, Key] = {
                                  "the images), none, or auto (odometry when recorded, else visual). "
                                  "Never the recorded commands.",
                     choices=("auto", "odometry", "visual", "none")),
+    "test_world": Key(str, "", "Also drive best.json, once at the end, in this simulated world (closed loop: "
+                               "G, C, goal reached per course), e.g. corridor for the paper's sec. 6.2."),
+    "test_courses": Key(list_of(str), [], "The courses of test_world to drive (empty: all of them)."),
 }
 """The recipe's ``[dataset]`` table (an imitation phase may override any key)."""
 

@@ -160,9 +160,21 @@ def _phase_plan(recipe: Recipe, index: int) -> PhasePlan:
             rotation = train.rotation_used()  # type: ignore[attr-defined]
         except RecipeError as error:
             raise RecipeError(f"{where} {error}") from None
+        if phase.table.get("test_world"):
+            specs["test_world"] = _closed_loop_test(phase.table, recipe, camera, where)
     else:
         camera = train.camera().to_dict()  # type: ignore[attr-defined]
     return PhasePlan(index, phase.evaluation, phase.generations, specs, cls.objectives, cls.details, camera, rotation)
+
+
+def _closed_loop_test(table: dict, recipe: Recipe, camera: dict, where: str) -> EvaluationSpec:
+    """The goal-reaching test of an imitation phase's best.json (``test_world``), at its camera."""
+    goal = spec_class("goal")
+    values = {**{k: key.default for k, key in goal.TABLE.items()}, "world": table["test_world"],
+              "courses": list(table["test_courses"]), "size": [camera["width"], camera["height"]],
+              "hfov": float(camera.get("hfov_deg", 100.0))}
+    goal.check(values, recipe, f"{where} test_world")
+    return goal.plan(values, recipe, f"{where} test_world")["train"]
 
 
 def prepare(recipe: Recipe) -> Plan:
@@ -674,6 +686,12 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
                                [result.objectives[n] for n in phase.objectives] +
                                [result.details.get(d, math.nan) for d in phase.details])
         extra["test_parts"] = result.parts
+    if "test_world" in phase.specs:
+        (driven,) = ctx.executor.evaluate([best], phase.key("test_world"))
+        extra["test_world"] = {**{k: _finite_or_none(v) for k, v in driven.objectives.items()},
+                               **{k: _finite_or_none(v) for k, v in driven.details.items()},
+                               "world": phase.specs["test_world"].world,  # type: ignore[attr-defined]
+                               "courses": driven.parts}
     if phase.baselines:
         extra["baselines"] = {which: scores for which, scores in phase.baselines.items() if which != "fitted"}
     record = _program_record(ctx, state, best, values, extra)

@@ -12,11 +12,30 @@ from imitgp.evolve.recipe import load_recipe, to_toml
 RECIPES = Path(__file__).resolve().parents[2] / "recipes"
 
 
-@pytest.mark.parametrize("name", ["corridor.toml", "corridor-paper.toml"])
-def test_shipped_recipes_load(name):
+@pytest.mark.parametrize("name", ["corridor.toml", "corridor-paper.toml",
+                                  *sorted(p.relative_to(RECIPES).as_posix() for p in (RECIPES / "paper").glob("*.toml"))])
+def test_shipped_recipes_load_and_plan(name):
+    from imitgp.evolve.run import prepare
+
     recipe = load_recipe(RECIPES / name)
-    assert recipe.resolve(recipe.dataset.path).is_file()
     assert recipe.total_generations > 0
+    plan = prepare(recipe)
+    assert plan.phases and all("train" in phase.specs for phase in plan.phases)
+    if name.endswith("-paper.toml"):  # the paper's scale: 4 islands of 100, 100 generations
+        assert (recipe.evolution.islands, recipe.evolution.population, recipe.total_generations) == (4, 100, 100)
+
+
+def test_the_paper_experiments_have_their_phases():
+    kinds = lambda name: [p.evaluation for p in load_recipe(RECIPES / "paper" / name).phases]
+    assert kinds("5.1-free-goal.toml") == ["goal"]
+    assert kinds("5.2-two-phase.toml") == ["imitation", "goal"]
+    incremental = load_recipe(RECIPES / "paper" / "5.2-incremental.toml")
+    assert [p.table["world"] for p in incremental.phases] == ["bookshelves-1", "bookshelves-2", "bookshelves"]
+    assert load_recipe(RECIPES / "paper" / "5.2-seeding.toml").structure.seeds
+    restricted = load_recipe(RECIPES / "paper" / "5.3-restricted.toml")
+    assert restricted.structure.kind == "restricted" and len(restricted.phases[-1].table["courses"]) == 4
+    assert restricted.phases[-1].table["test_world"] == "bookshelves-test"
+    assert load_recipe(RECIPES / "paper" / "6.2-corridor.toml").phases[0].table["test_world"] == "corridor"
 
 
 def test_donkeycar_recipe_loads_once_its_dataset_is_recorded(tmp_path):
