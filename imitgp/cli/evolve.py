@@ -36,6 +36,9 @@ def evolve(
         "--set", help="Override a recipe value, TABLE.KEY=VALUE (a TOML value), e.g. --set learning.folds=0 "
                       "--set evolution.generations=10; repeatable (give the same ones to --resume).",
         show_default=False)] = None,
+    ray_address: Annotated[str | None, typer.Option(
+        "--ray-address", help="Evaluate on the Ray cluster at this address (ray start --head prints it); "
+                              "sets [executor] kind = \"ray\".", show_default=False)] = None,
 ) -> None:
     """Evolve controllers with grammar-guided GP and NSGA-II islands, phase by phase.
 
@@ -77,6 +80,11 @@ def evolve(
             b = report.baselines
             extra += (f"; to beat on {b['set']}: constant F/Y {b['constant']['F']:.1f}/{b['constant']['Y']:.1f},"
                       f" ridge {b['ridge']['F']:.1f}/{b['ridge']['Y']:.1f}")
+        if report.cache and report.cache.get("hit_rate") is not None:
+            extra += (f"; cache {100 * report.cache['hit_rate']:.0f}% hits, "
+                      f"{report.cache['bytes'] / 2**20:.0f} MB")
+        if report.faults:
+            extra += f"; {report.faults} faults (run.json)"
         if live is not None:
             from rich.console import Group
             from rich.text import Text
@@ -93,6 +101,8 @@ def evolve(
     for text in set_ or []:
         section, key, value = parse_override(text)
         overrides.setdefault("" if section == "recipe" else section, {})[key] = value
+    if ray_address is not None:
+        overrides.setdefault("executor", {}).update(kind="ray", address=ray_address)
     if live is not None:
         live.start()
     try:

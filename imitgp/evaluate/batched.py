@@ -1,14 +1,20 @@
-"""The batched interpreter: a program on a whole clip, node by node.
+"""The batched interpreter: programs on a whole clip, node by node, each distinct subtree once.
 
 Every node produces its output for all T frames before its parent runs: images
 and flows as lists of T frames (spatial filters run per frame in OpenCV, temporal
 ones along time), REAL and BOOL as ``(T,)`` arrays, commands as ``(T, 2)``.
-Identical subtrees (same canonical hash) are computed once per clip. A primitive
-linear in its coefficients (:class:`~imitgp.vision.registry.Linear`, the window
-integral) is computed from its features, ``(T, n)``, which are kept by the
-subtree cache whatever the coefficients, and handed to least-squares fitting.
 
-The command tree's output is then scaled (the program's ``scaling``), switched
+Sharing. Identical subtrees (same canonical hash) are computed once per clip:
+within a program, and across the programs of a batch (:func:`run_programs`: a
+generation's new programs on one clip share one memo; an entry is freed when the
+last program using it is done). Across batches, a :class:`SubtreeCache` keeps
+results within a byte budget: scalar series (REAL, BOOL), the features of linear
+nodes (the window integral's window means, whatever its coefficients), and images
+and flows, evicted by least value (GreedyDual-Size: recomputation cost per byte,
+aged by recency). The cache changes no value: objectives are identical with and
+without it (tested).
+
+Then the command tree's output is scaled (the program's ``scaling``), switched
 with the go-to-goal command where the restricted structure sees no obstacle, and
 clipped to the program's ``limits``: :func:`compose`, which the streaming
 interpreter applies the same way frame by frame.
@@ -24,7 +30,11 @@ checked (a threshold maps a NaN pixel to 0, as NaN > level is false).
 
 from __future__ import annotations
 
-from collections import OrderedDict
+import heapq
+import itertools
+import time
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,7 +45,7 @@ from imitgp.program.tree import GOAL_MAX_YAW, Node, Program, filtered_image_node
 from imitgp.program.types import Kind
 from imitgp.vision.registry import FrameContext, Linear
 
-__all__ = ["BatchedResult", "SubtreeCache", "compose", "goal_command", "run_batched"]
+__all__ = ["BatchedResult", "SubtreeCache", "compose", "goal_command", "run_batched", "run_programs"]
 
 
 @dataclass
@@ -57,6 +67,8 @@ class BatchedResult:
     uses_command : bool[T] or None
         Where the command tree's output is the command (everywhere but where the
         restricted structure sees no obstacle).
+    goal : (float64[T], float64[T]) or None
+        The restricted structure's go-to-goal command (forward, yaw) on every frame.
     features : dict of str to float64[T, n]
         The features of every linear node (by node hash) this run computed or read.
     """
@@ -68,6 +80,7 @@ class BatchedResult:
     outputs: dict[str, Any] | None = field(default=None, repr=False)
     command: np.ndarray | None = field(default=None, repr=False)
     uses_command: np.ndarray | None = field(default=None, repr=False)
+    goal: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     features: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
 
@@ -75,24 +88,49 @@ class _Invalid(Exception):
     pass
 
 
-# Scalar series are small (T floats) and their subtrees hold most of the work: cache them.
-_CACHED_KINDS = (Kind.REAL, Kind.BOOL)
+# REAL and BOOL series and linear features: small, and their subtrees hold most of the work.
+_SCALAR_KINDS = (Kind.REAL, Kind.BOOL)
+# Images and flows: large; kept across batches while the budget allows.
+_PICTURE_KINDS = (Kind.IMAGE, Kind.FLOW)
+_ENTRY_OVERHEAD = 200  # bytes counted per entry besides its arrays
+
+
+def _nbytes(value: Any) -> int:
+    if isinstance(value, np.ndarray):
+        return value.nbytes
+    return sum(v.nbytes for v in value)
 
 
 class SubtreeCache:
-    """Results of REAL and BOOL subtrees and linear nodes' features, by clip and canonical
-    hash, least recently used out.
+    """Subtree results by (clip, canonical hash, context), within ``max_bytes``.
 
-    Evolution re-evaluates the same subtrees over and over (crossover moves them
-    between individuals); their scalar series are a few hundred bytes per clip, so a
-    bounded cache of them avoids most of the image and flow work.
+    Eviction is GreedyDual-Size (Cao & Irani 1997): an entry's priority is
+    ``L + cost / bytes`` (``cost``: the seconds its computation took), refreshed on
+    every hit; the entry of least priority goes first and ``L`` rises to its
+    priority, so what was not used for long ages out whatever its cost, and among
+    recent entries the cheapest to recompute per byte go first: scalar series
+    (a few hundred bytes for a subtree that took milliseconds) stay, the images of
+    a cheap filter go before the flows of Horn-Schunck.
+
+    Attributes
+    ----------
+    hits, misses : int
+        Lookups that found, or did not find, their entry.
+    bytes : int
+        What the entries hold now.
     """
 
     def __init__(self, max_bytes: int = 64 << 20) -> None:
         self.max_bytes = max_bytes
         self.bytes = 0
         self.hits = self.misses = 0
-        self._items: OrderedDict = OrderedDict()
+        self._items: dict = {}  # key -> [value, bytes, cost, priority]
+        self._heap: list = []  # (priority, order, key); stale entries skipped
+        self._order = itertools.count()
+        self._floor = 0.0  # L
+
+    def __len__(self) -> int:
+        return len(self._items)
 
     def __contains__(self, key) -> bool:
         found = key in self._items
@@ -101,19 +139,38 @@ class SubtreeCache:
         return found
 
     def get(self, key):
-        self._items.move_to_end(key)
-        return self._items[key]
+        entry = self._items[key]
+        entry[3] = self._floor + entry[2] / entry[1]
+        heapq.heappush(self._heap, (entry[3], next(self._order), key))
+        return entry[0]
 
-    def put(self, key, value: np.ndarray) -> None:
-        if key in self._items:
+    def put(self, key, value: Any, cost: float = 1e-3) -> None:
+        if key in self._items or self.max_bytes <= 0:
             return
-        value = np.array(value)  # a private copy: callers must not see it change
-        value.setflags(write=False)
-        self._items[key] = value
-        self.bytes += value.nbytes + 100
-        while self.bytes > self.max_bytes and self._items:
-            _, old = self._items.popitem(last=False)
-            self.bytes -= old.nbytes + 100
+        if isinstance(value, np.ndarray):
+            value = np.array(value)  # a private copy: callers must not see it change
+            value.setflags(write=False)
+        else:  # frames of an image or flow: shared, never written (primitives do not mutate inputs)
+            value = tuple(value)
+        size = _nbytes(value) + _ENTRY_OVERHEAD
+        if size > self.max_bytes:
+            return
+        priority = self._floor + max(cost, 1e-9) / size
+        self._items[key] = [value, size, max(cost, 1e-9), priority]
+        heapq.heappush(self._heap, (priority, next(self._order), key))
+        self.bytes += size
+        while self.bytes > self.max_bytes and self._heap:
+            priority, _, old = heapq.heappop(self._heap)
+            entry = self._items.get(old)
+            if entry is None or entry[3] != priority:
+                continue  # stale: the entry was refreshed or removed
+            del self._items[old]
+            self.bytes -= entry[1]
+            self._floor = priority
+
+    def stats(self) -> dict:
+        """Hits, misses, entries and bytes, for progress displays and run records."""
+        return {"hits": self.hits, "misses": self.misses, "entries": len(self._items), "bytes": self.bytes}
 
 
 def goal_command(program: Program, ctx: FrameContext) -> tuple[np.ndarray, np.ndarray]:
@@ -124,66 +181,64 @@ def goal_command(program: Program, ctx: FrameContext) -> tuple[np.ndarray, np.nd
     return forward, yaw
 
 
-def compose(program: Program, command: np.ndarray, uses_command: np.ndarray | None,
-            ctx: FrameContext) -> tuple[np.ndarray, np.ndarray]:
+def compose(program: Program, command: np.ndarray, uses_command: np.ndarray | None = None,
+            goal: tuple[Any, Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The commands from the command tree's raw output: scaled, switched, bounded.
 
     ``command`` is ``[..., 2]`` (one frame or a clip); ``uses_command`` is where the
-    restricted structure saw an obstacle (None for the other structures).
+    restricted structure saw an obstacle and ``goal`` its go-to-goal command (None for
+    the other structures).
     """
     forward, yaw = program.scale(command[..., 0], command[..., 1])
     if uses_command is not None:
-        goal_forward, goal_yaw = goal_command(program, ctx)
-        forward, yaw = np.where(uses_command, forward, goal_forward), np.where(uses_command, yaw, goal_yaw)
+        forward, yaw = np.where(uses_command, forward, goal[0]), np.where(uses_command, yaw, goal[1])
     return program.bound(np.asarray(forward, np.float64), np.asarray(yaw, np.float64))
 
 
 class _ClipEvaluator:
-    def __init__(self, ctx: FrameContext, count: int, keep: bool, cache: SubtreeCache | None = None,
-                 clip_key: str = "", local: dict | None = None) -> None:
-        self.ctx, self.count, self.keep = ctx, count, keep
+    """One clip's evaluation state: the memo shared by the programs run on it, and the
+    state of the program running now."""
+
+    def __init__(self, ctx: FrameContext, keep: bool, cache: SubtreeCache | None = None,
+                 clip_key: str = "") -> None:
+        self.ctx, self.count, self.keep = ctx, len(ctx.dt), keep
         self.cache, self.clip_key = (None if keep else cache), clip_key
-        self.local = local  # this evaluation's scalar results by cache key, kept between its runs
-        self.memo: dict[str, Any] = {}
+        self.memo: dict[tuple[str, str], Any] = {}  # (hash, context) -> value, for this clip
+        self.begin()
+
+    def begin(self) -> None:
+        """A new program: its outputs, features and filtered image start empty."""
         self.outputs: dict[str, Any] = {}
         self.features: dict[str, np.ndarray] = {}
         self.filtered: Any = None
-        self.filtered_key = ""  # hash of the node that made ``filtered`` (part of cache keys)
+        self.filtered_key = ""  # hash of the node that made ``filtered`` (part of keys)
 
     def run(self, root: Node, prefix: str) -> Any:
         paths = {id(n): p for p, n in walk(root, prefix)} if self.keep else {}
         return self._eval(root, paths, f"{prefix}/{root.op}")
 
     def _lookup(self, key):
-        if self.local is not None and key in self.local:
-            return self.local[key]
         if self.cache is not None and key in self.cache:
-            value = self.cache.get(key)
-            if self.local is not None:
-                self.local[key] = value
-            return value
+            return self.cache.get(key)
         return None
 
-    def _store(self, key, value) -> None:
-        if self.local is not None:
-            self.local[key] = value
-        if self.cache is not None:
-            self.cache.put(key, value)
-
     def _eval(self, current: Node, paths: dict, where: str) -> Any:
-        key = current.hash
         spec = current.primitive
         # A subtree reading the filtered image depends on the detection tree as well.
         context_key = self.filtered_key if current.reads_filtered else ""
+        key = (current.hash, context_key)
         if key in self.memo:
             value = self.memo[key]
+            if spec.linear is not None:
+                self.features[current.hash] = self.memo[("features",) + key]
         elif spec.linear is not None:
             value = self.memo[key] = self._linear(current, spec.linear, paths, where, context_key)
         else:
-            cached = spec.returns in _CACHED_KINDS and not self.keep
-            cache_key = (self.clip_key, key, context_key)
+            cached = self.cache is not None and (spec.returns in _SCALAR_KINDS or spec.returns in _PICTURE_KINDS)
+            cache_key = (self.clip_key, current.hash, context_key)
             value = self._lookup(cache_key) if cached else None
             if value is None:
+                started = time.perf_counter()
                 inputs = [self._eval(child, paths, f"{where}/{i}_{child.op}")
                           for i, child in enumerate(current.children)]
                 try:
@@ -193,7 +248,7 @@ class _ClipEvaluator:
                     raise _Invalid(f"{where}: {type(error).__name__}: {error}") from None
                 self._check(spec.returns, value, where)
                 if cached:
-                    self._store(cache_key, value)
+                    self.cache.put(cache_key, value, time.perf_counter() - started)
             self.memo[key] = value
         if self.keep:
             self.outputs[paths.get(id(current), where)] = value
@@ -206,15 +261,17 @@ class _ClipEvaluator:
         cache_key = (self.clip_key, "features", child.hash, context_key, linear.feature_key(params))
         features = None if self.keep else self._lookup(cache_key)
         if features is None:
+            started = time.perf_counter()
             image = self._eval(child, paths, f"{where}/0_{child.op}")
             try:
                 features = np.stack([linear.features(image[t], **params) for t in range(self.count)]) \
                     if self.count else np.zeros((0, len(params.get("windows", ()))))
             except Exception as error:  # noqa: BLE001 - a failing candidate, not a crash
                 raise _Invalid(f"{where}: {type(error).__name__}: {error}") from None
-            if not self.keep:
-                self._store(cache_key, features)
+            if not self.keep and self.cache is not None:
+                self.cache.put(cache_key, features, time.perf_counter() - started)
         self.features[current.hash] = features
+        self.memo[("features", current.hash, context_key)] = features
         value = Linear.combine(*linear.coefficients(params), features)
         self._check(Kind.REAL, value, where)
         return value
@@ -225,9 +282,22 @@ class _ClipEvaluator:
             raise _Invalid(f"{where}: non-finite value on frame {bad}")
 
 
+def _memo_keys(program: Program) -> set[tuple[str, str]]:
+    """The memo keys a program's run uses (features of its linear nodes included)."""
+    filtered = filtered_image_node(program.trees["detection"]).hash if program.structure == "restricted" and \
+        filtered_image_node(program.trees["detection"]) is not None else ""
+    keys: set[tuple[str, str]] = set()
+    for _, current in program.nodes():
+        context = filtered if current.reads_filtered else ""
+        keys.add((current.hash, context))
+        if current.primitive.linear is not None:
+            keys.add(("features", current.hash, context))  # type: ignore[arg-type]
+    return keys
+
+
 def run_batched(program: Program, ctx: FrameContext, *, keep: bool = False,
                 cache: SubtreeCache | None = None, clip_key: str = "",
-                local: dict | None = None, features_of: tuple[Node, ...] = ()) -> BatchedResult:
+                features_of: tuple[Node, ...] = ()) -> BatchedResult:
     """Evaluate ``program`` on the clip context ``ctx`` (see :func:`~imitgp.evaluate.clip_context`).
 
     Parameters
@@ -235,25 +305,52 @@ def run_batched(program: Program, ctx: FrameContext, *, keep: bool = False,
     keep : bool
         Return every node's output (for viewers; bypasses the cache).
     cache : SubtreeCache, optional
-        Shared results of scalar subtrees, keyed by ``clip_key`` and subtree hash.
-    local : dict, optional
-        Scalar results and features of this clip kept by the caller between runs of
-        related programs (a program and its fitted version), whatever the cache holds.
+        Results of subtrees seen before, keyed by ``clip_key`` and subtree hash.
     features_of : tuple of Node
         Linear nodes of the command tree whose features the result must hold even
         where a cached ancestor made computing them unnecessary (for fitting).
 
     Never raises for a bad program or bad values: see :class:`BatchedResult`.
     """
-    count = len(ctx.dt)
-    evaluator = _ClipEvaluator(ctx, count, keep, cache, clip_key, local)
+    evaluator = _ClipEvaluator(ctx, keep, cache, clip_key)
     with np.errstate(all="ignore"):  # overflow and 0/0 become inf/NaN, caught below
-        return _run(program, ctx, evaluator, count, keep, features_of)
+        return _run(program, ctx, evaluator, keep, features_of)
 
 
-def _run(program: Program, ctx: FrameContext, evaluator: _ClipEvaluator, count: int,
-         keep: bool, features_of: tuple[Node, ...] = ()) -> BatchedResult:
-    uses_command = None
+def run_programs(programs: Sequence[Program], ctx: FrameContext, *, cache: SubtreeCache | None = None,
+                 clip_key: str = "", features_of: Sequence[tuple[Node, ...]] | None = None,
+                 skip: Sequence[bool] | None = None) -> list[BatchedResult | None]:
+    """Evaluate several programs on one clip, each distinct subtree once.
+
+    The programs share one memo for the clip; an entry is freed as soon as the last
+    program using it has run, so the clip's memory holds what is still to be used.
+    ``features_of[k]`` is :func:`run_batched`'s ``features_of`` for program k; a
+    program with ``skip[k]`` is not run (its result is None).
+    """
+    counts: Counter = Counter()
+    keys = [_memo_keys(p) for p in programs]
+    for mine in keys:
+        counts.update(mine)
+    evaluator = _ClipEvaluator(ctx, False, cache, clip_key)
+    out: list[BatchedResult | None] = []
+    with np.errstate(all="ignore"):
+        for k, program in enumerate(programs):
+            if skip is None or not skip[k]:
+                evaluator.begin()
+                out.append(_run(program, ctx, evaluator, False, features_of[k] if features_of else ()))
+            else:
+                out.append(None)
+            for key in keys[k]:
+                counts[key] -= 1
+                if counts[key] <= 0:
+                    evaluator.memo.pop(key, None)
+    return out
+
+
+def _run(program: Program, ctx: FrameContext, evaluator: _ClipEvaluator, keep: bool,
+         features_of: tuple[Node, ...] = ()) -> BatchedResult:
+    count = evaluator.count
+    uses_command = goal = None
     try:
         if program.structure == "restricted":
             detection = program.trees["detection"]
@@ -261,19 +358,20 @@ def _run(program: Program, ctx: FrameContext, evaluator: _ClipEvaluator, count: 
             source = filtered_image_node(detection)
             if source is not None:  # computed unless the detection's scalar came from the cache
                 evaluator.filtered_key = source.hash
-                evaluator.filtered = evaluator.memo.get(source.hash)
+                evaluator.filtered = evaluator.memo.get((source.hash, ""))
                 if evaluator.filtered is None:
                     evaluator.filtered = evaluator._eval(source, {}, "detection/filtered")
+            goal = goal_command(program, ctx)
         command = np.asarray(evaluator.run(program.trees["command"], "command"), np.float64)
         for wanted in features_of:
             if wanted.hash not in evaluator.features:
                 evaluator._eval(wanted, {}, f"command/{wanted.op}")
-        forward, yaw = compose(program, command, uses_command, ctx)
+        forward, yaw = compose(program, command, uses_command, goal)
         if not (np.isfinite(forward).all() and np.isfinite(yaw).all()):
             raise _Invalid("command: non-finite value after scaling")
     except _Invalid as invalid:
         nan = np.full(count, np.nan)
         return BatchedResult(nan, nan.copy(), False, str(invalid), evaluator.outputs if keep else None,
-                             features=evaluator.features)
+                             features=dict(evaluator.features))
     return BatchedResult(forward, yaw, True, None, evaluator.outputs if keep else None, command,
-                         uses_command, evaluator.features)
+                         uses_command, goal, dict(evaluator.features))

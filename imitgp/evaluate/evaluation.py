@@ -135,6 +135,11 @@ class EvaluationSpec:
         That table's keys.
     select : str
         The objective best.json is chosen by when the recipe does not say.
+    split : str
+        How executors share the work: ``units`` (the spec's clips are split over
+        workers, each holding its own, and partial results combined in the parent:
+        :meth:`part`, :meth:`build_shard`, :meth:`combiner`) or ``programs`` (each
+        worker scores whole programs, handed out from a queue).
     """
 
     kind: ClassVar[str] = ""
@@ -143,6 +148,16 @@ class EvaluationSpec:
     table: ClassVar[str] = ""
     TABLE: ClassVar[dict[str, Key]] = {}
     select: ClassVar[str] = ""
+    split: ClassVar[str] = "programs"
+
+    @property
+    def units(self) -> int:
+        """How many pieces (clips, courses) the evaluation is made of."""
+        return 1
+
+    def unit_weights(self) -> list[float]:
+        """The relative cost of each unit (frames of each clip), for balanced splits."""
+        return [1.0] * self.units
 
     @classmethod
     def plan(cls, values: Mapping[str, Any], recipe: Any, where: str) -> dict[str, EvaluationSpec]:

@@ -208,10 +208,13 @@ class Fitted:
     Attributes
     ----------
     program : Program
-        The program fitted on all training clips (its command tree re-run is needed
-        when ``refit`` is True: its coefficients changed).
+        The program fitted on all training clips.
     refit : bool
         Whether the command tree's coefficients changed.
+    commands : list of float64[T, 2]
+        Every clip's command-tree output with the fitted coefficients (before the
+        scaling): the runs' with the terms' contributions replaced, which a run of the
+        fitted program gives too, to rounding.
     held_out : list of float64[T, 2] or None
         With folds: every clip's command-tree output as predicted by the fit on the
         other folds (scaling applied), else None.
@@ -219,6 +222,7 @@ class Fitted:
 
     program: Program
     refit: bool
+    commands: list[np.ndarray]
     held_out: list[np.ndarray] | None
 
 
@@ -239,6 +243,7 @@ def fit_program(program: Program, runs: Sequence, targets: Sequence[tuple[np.nda
     masks = [np.ones(len(r.command), bool) if r.uses_command is None else np.asarray(r.uses_command, bool)
              for r in runs]
     held_out = [np.array(r.command, np.float64) for r in runs] if groups else None
+    commands = [np.array(r.command, np.float64) for r in runs]
     scaling = {}
     for output, name in enumerate(OUTPUTS):
         goals = [np.asarray(t[output], np.float64) for t in targets]
@@ -257,6 +262,8 @@ def fit_program(program: Program, runs: Sequence, targets: Sequence[tuple[np.nda
                 raw = [rests[c] + predicted[c] + (applied - intercept) for c in range(len(runs))]
                 fold_raw = [[rests[c] + fold_predicted[k][c] for c in range(len(runs))]
                             for k in range(len(groups))]
+        for c, values in enumerate(raw):
+            commands[c][:, output] = values
         line = _line(np.concatenate([r[m] for r, m in zip(raw, masks)]),
                      np.concatenate([g[m] for g, m in zip(goals, masks)])) if options.scaling else None
         if line is not None:
@@ -275,7 +282,7 @@ def fit_program(program: Program, runs: Sequence, targets: Sequence[tuple[np.nda
     fitted = program.replace(trees={**program.trees, "command": tree}) if refit else program
     if options.scaling:
         fitted = fitted.replace(scaling=scaling)
-    return Fitted(fitted, refit, held_out)
+    return Fitted(fitted, refit, commands, held_out)
 
 
 def _fit_terms(designs, rests, goals, masks, groups):

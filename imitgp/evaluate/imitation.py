@@ -22,6 +22,7 @@ fit and the limits.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,14 +33,15 @@ import numpy as np
 from imitgp.data.format import ClipInfo
 from imitgp.data.reader import Clip, Dataset
 from imitgp.errors import DatasetError, ImitgpError, RecipeError
-from imitgp.evaluate.batched import BatchedResult, SubtreeCache, compose, run_batched
+from imitgp.evaluate.batched import BatchedResult, SubtreeCache, compose, run_batched, run_programs
 from imitgp.evaluate.context import clip_context, rotation_source
 from imitgp.evaluate.evaluation import EvaluationSpec, Key, Score, list_of
 from imitgp.evaluate.fitting import FitOptions, fit_program, terms_of
 from imitgp.evaluate.objectives import ClipScore, imitation_score, mean_scores
 from imitgp.program.tree import Program
 
-__all__ = ["DETAILS", "OBJECTIVES", "TABLE", "Imitation", "ImitationSpec"]
+__all__ = ["DETAILS", "OBJECTIVES", "TABLE", "ClipPartial", "Imitation", "ImitationCombiner", "ImitationShard",
+           "ImitationSpec", "score_of"]
 
 OBJECTIVES = ("F", "Y")
 DETAILS = ("rmse_forward", "rmse_yaw")
@@ -96,6 +98,7 @@ class ImitationSpec(EvaluationSpec):
     table: ClassVar[str] = "dataset"
     TABLE: ClassVar[dict] = TABLE
     select: ClassVar[str] = "Y"
+    split: ClassVar[str] = "units"
 
     path: str = ""
     clips: tuple[ClipInfo, ...] = ()
@@ -163,14 +166,155 @@ class ImitationSpec(EvaluationSpec):
         return Imitation(self.load(), rotation=self.rotation, fit=self.fit, limits=self.limits,
                          cache_bytes=self.cache_bytes)
 
+    @property
+    def units(self) -> int:
+        return len(self.clips)
+
+    def unit_weights(self) -> list[float]:
+        return [float(max(c.frames, 1)) for c in self.clips]
+
+    def part(self, indices) -> ImitationSpec:
+        """The same evaluation on some of the clips (a worker's share)."""
+        return dataclasses.replace(self, clips=tuple(self.clips[i] for i in indices))
+
+    def build_shard(self) -> ImitationShard:
+        return ImitationShard(self.load(), rotation=self.rotation, cache_bytes=self.cache_bytes)
+
+    def combiner(self) -> ImitationCombiner:
+        """The parent's half: the recorded commands of every clip, what to fit, the limits."""
+        clips = self.load()
+        return ImitationCombiner([c.name for c in clips], [(c.forward_cmps.copy(), c.yaw_degps.copy()) for c in clips],
+                                 fit=self.fit, limits=self.limits)
+
     def describe(self) -> dict:
         return {"evaluation": self.kind, "dataset": self.path, "clips": [c.name for c in self.clips],
                 "size": list(self.size) if self.size else None, "rotation": self.rotation,
                 "fit": {"coefficients": self.fit.coefficients, "scaling": self.fit.scaling, "folds": self.fit.folds}}
 
 
+@dataclass
+class ClipPartial:
+    """What a shard computes for one program on one clip (no fitting, no scores yet)."""
+
+    command: np.ndarray | None  # (T, 2): the command tree's output, before scaling
+    uses_command: np.ndarray | None
+    goal: tuple[np.ndarray, np.ndarray] | None
+    features: dict[str, np.ndarray]
+    error: str | None = None
+
+    @classmethod
+    def of(cls, run: BatchedResult | None, error: str | None = None) -> ClipPartial:
+        if run is None or not run.valid:
+            return cls(None, None, None, {}, error or (run.error if run is not None else "not evaluated"))
+        return cls(run.command, run.uses_command, run.goal, run.features)
+
+
+class ImitationShard:
+    """Some clips in memory, with their contexts and a subtree cache: the part of an imitation
+    evaluation that looks at frames (a worker's share when clips are split over workers).
+
+    :meth:`partials` runs a batch of programs clip by clip, each distinct subtree once per
+    clip (:func:`~imitgp.evaluate.batched.run_programs`).
+    """
+
+    def __init__(self, clips: Sequence[Clip], *, rotation: str = "auto", cache_bytes: int = 64 << 20) -> None:
+        self.names = [c.name for c in clips]
+        self.rotation_sources = {c.name: rotation_source(c, rotation) for c in clips}
+        self.contexts = [clip_context(c, rotation) for c in clips]
+        self.recorded = [(c.forward_cmps.copy(), c.yaw_degps.copy()) for c in clips]
+        self.cache = SubtreeCache(cache_bytes)
+
+    def partials(self, programs: Sequence[Program], *, terms: bool = False,
+                 time_limit: float | None = None) -> list[list[ClipPartial]]:
+        """``[program][clip]`` partial results; ``terms``: keep the features fitting needs.
+
+        A program past ``time_limit`` seconds (summed over the clips so far) is given up:
+        its partials are errors naming the limit.
+        """
+        features_of = [terms_of(p) for p in programs] if terms else None
+        spent = [0.0] * len(programs)
+        out: list[list[ClipPartial]] = [[] for _ in programs]
+        for name, ctx in zip(self.names, self.contexts):
+            late = [time_limit is not None and s > time_limit for s in spent]
+            started = time.perf_counter()
+            runs = run_programs(programs, ctx, cache=self.cache, clip_key=name, features_of=features_of, skip=late)
+            per_program = (time.perf_counter() - started) / max(1, len(programs) - sum(late))
+            for k, run in enumerate(runs):
+                if late[k]:
+                    out[k].append(ClipPartial.of(None, f"clip {name}: over the time limit of {time_limit:g} s"))
+                    continue
+                spent[k] += per_program
+                partial = ClipPartial.of(run)
+                if partial.error is not None:
+                    partial.error = f"clip {name}: {partial.error}"
+                out[k].append(partial)
+        return out
+
+
+class ImitationCombiner:
+    """The part of an imitation evaluation that needs every clip: fitting and the scores.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The clips, in order.
+    recorded : sequence of (forward, yaw)
+        Their recorded commands (cm/s, deg/s): the target, nothing else.
+    fit : FitOptions
+        What to fit when asked to (training clips).
+    limits : mapping of output to (lo, hi), optional
+        The robot's command limits; None: each program's own.
+    """
+
+    objectives = OBJECTIVES
+
+    def __init__(self, names: Sequence[str], recorded: Sequence[tuple[np.ndarray, np.ndarray]], *,
+                 fit: FitOptions = NO_FIT, limits: Mapping[str, tuple[float, float]] | None = None) -> None:
+        self.names, self.recorded = list(names), list(recorded)
+        self.fit = fit
+        self.limits = dict(limits) if limits is not None else None
+
+    def prepare(self, program: Program, fit: bool) -> tuple[Program, bool]:
+        """The program as it is evaluated (limits set, scaling cleared to be fitted) and
+        whether its features are needed."""
+        if self.limits is not None:
+            program = program.replace(limits=self.limits)
+        if fit and self.fit.scaling:
+            program = program.replace(scaling={})
+        return program, fit and self.fit.coefficients
+
+    def combine(self, program: Program, partials: Sequence[ClipPartial], *, fit: bool = False,
+                seconds: float = 0.0) -> Score:
+        """The Score of ``program`` (as :meth:`prepare` made it) from its partials on every clip."""
+        started = time.perf_counter()
+        fitting = fit and self.fit.any
+        changed = fitting or (self.limits is not None)
+        errors = [p.error for p in partials if p.error is not None]
+        if errors:
+            return Score.failed(OBJECTIVES, errors[0], size=program.size, seconds=seconds, details=DETAILS,
+                                program=program.to_json() if changed else None)
+        commands, held_out = [p.command for p in partials], None
+        if fitting:
+            fitted = fit_program(program, partials, self.recorded, self.fit)
+            program, commands, held_out = fitted.program, fitted.commands, fitted.held_out
+        # out-of-fold predictions are scaled already: compose them without the scaling again
+        composer = program.replace(scaling={}) if held_out is not None and self.fit.scaling else program
+        scores: list[ClipScore] = []
+        for k, (name, part, (forward, yaw)) in enumerate(zip(self.names, partials, self.recorded)):
+            command = held_out[k] if held_out is not None else commands[k]
+            final_forward, final_yaw = compose(composer, command, part.uses_command, part.goal)
+            if not (np.isfinite(final_forward).all() and np.isfinite(final_yaw).all()):
+                return Score.failed(OBJECTIVES, f"clip {name}: command: non-finite value after scaling",
+                                    size=program.size, seconds=seconds, details=DETAILS,
+                                    program=program.to_json() if changed else None)
+            scores.append(imitation_score(name, forward, yaw, final_forward, final_yaw))
+        return score_of(scores, size=program.size, seconds=seconds + time.perf_counter() - started,
+                        program=program.to_json() if changed else None)
+
+
 class Imitation:
-    """Score programs against recorded commands on a fixed set of clips.
+    """Score programs against recorded commands on a fixed set of clips (shard and combiner
+    in one process).
 
     Parameters
     ----------
@@ -182,7 +326,7 @@ class Imitation:
     limits : mapping of output to (lo, hi), optional
         The robot's command limits, cm/s and deg/s; None: each program's own.
     cache_bytes : int
-        Budget of the subtree cache (scalar series and features of subtrees seen before).
+        Budget of the subtree cache (scalars, features, images and flows seen before).
     """
 
     objectives = OBJECTIVES
@@ -191,74 +335,38 @@ class Imitation:
                  limits: Mapping[str, tuple[float, float]] | None = None, cache_bytes: int = 64 << 20) -> None:
         if not clips:
             raise ValueError("an imitation evaluation needs at least one clip")
-        self.names = [c.name for c in clips]
-        self.rotation_sources = {c.name: rotation_source(c, rotation) for c in clips}
-        self.contexts = [clip_context(c, rotation) for c in clips]
-        self.recorded = [(c.forward_cmps.copy(), c.yaw_degps.copy()) for c in clips]
-        self.fit = fit
-        self.limits = dict(limits) if limits is not None else None
-        self.cache = SubtreeCache(cache_bytes)
+        self.shard = ImitationShard(clips, rotation=rotation, cache_bytes=cache_bytes)
+        self.combiner = ImitationCombiner(self.shard.names, self.shard.recorded, fit=fit, limits=limits)
+        self.names = self.shard.names
+
+    @property
+    def cache(self) -> SubtreeCache:
+        return self.shard.cache
 
     @property
     def rotation(self) -> str:
         """The rotation source used, or ``mixed`` when clips differ (some without odometry)."""
-        used = set(self.rotation_sources.values())
+        used = set(self.shard.rotation_sources.values())
         return used.pop() if len(used) == 1 else "mixed"
 
     def __call__(self, program: Program, *, fit: bool = False) -> Score:
-        t0 = time.perf_counter()
-        changed = self.limits is not None and dict(program.limits) != self.limits
-        if self.limits is not None:
-            program = program.replace(limits=self.limits)
-        local: list[dict] = [{} for _ in self.names]  # scalar results kept between the runs below
-        fitting = fit and self.fit.any
-        if fitting:
-            program = program.replace(scaling={}) if self.fit.scaling else program
-            changed = True
-        runs, error = self._runs(program, local, terms_of(program) if fitting and self.fit.coefficients else ())
-        held_out = None
-        if error is None and fitting:
-            fitted = fit_program(program, runs, self.recorded, self.fit)
-            program, held_out = fitted.program, fitted.held_out
-            if fitted.refit:
-                runs, error = self._runs(program, local)
-        scores: list[ClipScore] = []
-        if error is None:
-            # out-of-fold predictions are scaled already: compose them without the scaling again
-            composer = program.replace(scaling={}) if held_out is not None and self.fit.scaling else program
-            for k, (name, ctx, run, (forward, yaw)) in enumerate(zip(self.names, self.contexts, runs,
-                                                                       self.recorded)):
-                command = held_out[k] if held_out is not None else run.command
-                final_forward, final_yaw = compose(composer, command, run.uses_command, ctx)
-                if not (np.isfinite(final_forward).all() and np.isfinite(final_yaw).all()):
-                    error = f"clip {name}: command: non-finite value after scaling"
-                    break
-                scores.append(imitation_score(name, forward, yaw, final_forward, final_yaw))
-        record = program.to_json() if changed else None
-        seconds = time.perf_counter() - t0
-        if error is not None:
-            return Score.failed(OBJECTIVES, error, size=program.size, seconds=seconds, details=DETAILS,
-                                program=record)
-        return score_of(scores, size=program.size, seconds=seconds, program=record)
+        return self.many([program], fit=fit)[0]
+
+    def many(self, programs: Sequence[Program], *, fit: bool = False, time_limit: float | None = None) -> list[Score]:
+        """Score a batch, each distinct subtree computed once per clip."""
+        started = time.perf_counter()
+        prepared = [self.combiner.prepare(p, fit) for p in programs]
+        partials = self.shard.partials([p for p, _ in prepared], terms=any(t for _, t in prepared),
+                                       time_limit=time_limit)
+        share = (time.perf_counter() - started) / max(len(programs), 1)
+        return [self.combiner.combine(p, mine, fit=fit, seconds=share) for (p, _), mine in zip(prepared, partials)]
 
     def commands(self, program: Program) -> list[tuple[np.ndarray, np.ndarray]]:
         """The program's (forward, yaw) on every clip as evaluated (NaN where invalid)."""
-        if self.limits is not None:
-            program = program.replace(limits=self.limits)
-        out = []
-        for name, ctx in zip(self.names, self.contexts):
-            run = run_batched(program, ctx, cache=self.cache, clip_key=name)
-            out.append((run.forward, run.yaw))
-        return out
-
-    def _runs(self, program: Program, local: list[dict], features_of: tuple = ()) -> tuple[list[BatchedResult], str | None]:
-        runs = []
-        for name, ctx, mine in zip(self.names, self.contexts, local):
-            result = run_batched(program, ctx, cache=self.cache, clip_key=name, local=mine, features_of=features_of)
-            if not result.valid:
-                return runs, f"clip {name}: {result.error}"
-            runs.append(result)
-        return runs, None
+        if self.combiner.limits is not None:
+            program = program.replace(limits=self.combiner.limits)
+        return [(run.forward, run.yaw) for run in (run_batched(program, ctx, cache=self.cache, clip_key=name)
+                                                   for name, ctx in zip(self.names, self.shard.contexts))]
 
 
 def score_of(scores: Sequence[ClipScore], *, size: int = 0, seconds: float = 0.0,

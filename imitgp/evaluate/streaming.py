@@ -26,7 +26,7 @@ import numpy as np
 
 from imitgp.data.camera import Camera
 from imitgp.evaluate._nodes import apply_step
-from imitgp.evaluate.batched import compose
+from imitgp.evaluate.batched import compose, goal_command
 from imitgp.program.tree import Node, Program, filtered_image_node, walk
 from imitgp.program.types import Kind
 from imitgp.vision.registry import FrameContext
@@ -132,7 +132,8 @@ class Controller:
                 ctx = FrameContext(ctx.image, ctx.dt, ctx.rotation, ctx.target_distance,
                                    ctx.target_direction, ctx.camera_k, memo[source.hash], ctx.size)
         command = np.asarray(self._eval(program.trees["command"], ctx, memo, "command"), np.float64)
-        forward, yaw = compose(program, command, obstacle, ctx)
+        goal = goal_command(program, ctx) if obstacle is not None else None
+        forward, yaw = compose(program, command, obstacle, goal)
         return float(forward), float(yaw)
 
     def _eval(self, root: Node, ctx: FrameContext, memo: dict, prefix: str) -> Any:

@@ -95,8 +95,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "executor": {
         "kind": Key(_STR, "process", "Where evaluations run.", choices=("serial", "process", "ray")),
-        "workers": Key(_INT, 0, "Worker processes (0: all cores).", minimum=0),
-        "cache_mb": Key(_INT, 64, "Subtree cache per worker, MB.", minimum=0),
+        "workers": Key(_INT, 0, "Worker processes or Ray actors (0: all cores).", minimum=0),
+        "cache_mb": Key(_INT, 1024, "Subtree cache per worker, MB: scalar series, window means, images and "
+                                    "flows of subtrees seen before (0: none).", minimum=0),
+        "time_limit": Key(_FLOAT, 0.0, "Per-evaluation time limit, s: a program past it is tried once more, "
+                                       "then scored worst (0: none).", minimum=0.0),
+        "address": Key(_STR, "", "kind = \"ray\": the cluster to join (ray start --head prints it; "
+                                 "empty: start one on this machine)."),
     },
     "output": {
         "dir": Key(_STR, "", "Run directory (default: runs/<name>), relative to the current directory."),

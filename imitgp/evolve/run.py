@@ -71,6 +71,8 @@ class GenerationReport:
     validation: float | None
     migrated: bool
     baselines: dict | None = None  # the baselines' scores on the validation clips (else train)
+    cache: dict | None = None  # the training evaluation's subtree cache: hits, misses, bytes (all workers)
+    faults: int = 0  # workers that died, evaluations past the time limit, so far
 
 
 @dataclass
@@ -414,8 +416,11 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     for phase, recorded in zip(plan.phases, run_info.get("phases", [])):
         phase.baselines = recorded.get("baselines")
     rundir.write_json(run_dir / "run.json", run_info)
+    executor = None
     try:
-        executor = make_executor(recipe.executor.kind, plan.specs, workers=recipe.executor.workers)
+        executor = make_executor(recipe.executor.kind, plan.specs, workers=recipe.executor.workers,
+                                 address=recipe.executor.address or None,
+                                 time_limit=recipe.executor.time_limit or None)
         try:
             ctx = _Context(plan, executor, history, best_log, run_dir, validation_scores,
                            _Fitted(8 * plan.config.islands * plan.config.population), progress)
@@ -425,6 +430,8 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
             executor.close()
     except KeyboardInterrupt:
         run_info["status"] = "interrupted"
+        if executor is not None:
+            run_info.update(faults=executor.faults, cache=executor.cache_stats.totals())
         rundir.write_json(run_dir / "run.json", run_info)
         last = _last_generation(run_dir)
         if last == "none":
@@ -437,7 +444,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         rundir.write_json(run_dir / "run.json", run_info)
         raise
     run_info.update(status="finished", finished=time.time(), generations=state.generation,
-                    evaluations=state.evaluations,
+                    evaluations=state.evaluations, faults=executor.faults, cache=executor.cache_stats.totals(),
                     best={key: best.get(key) for key in (*plan.last.objectives, "size", "validation", "test")})
     rundir.write_json(run_dir / "run.json", run_info)
     return run_dir
@@ -716,7 +723,9 @@ def _report(ctx: _Context, state, migrated: bool) -> None:
     ctx.progress(GenerationReport(state.generation, total, state.phase, phase.objectives, best, state.evaluations,
                                   ctx.evaluated / elapsed if elapsed > 0 else 0.0, left, len(engine.front_of(state)),
                                   state.best_validation if math.isfinite(state.best_validation) else None,
-                                  migrated, _targets(phase)))
+                                  migrated, _targets(phase),
+                                  ctx.executor.cache_stats.totals().get(phase.key("train")),
+                                  len(ctx.executor.faults)))
 
 
 def _targets(phase: PhasePlan) -> dict | None:

@@ -110,12 +110,13 @@ class CourseRun:
 
 def drive(program: Program, sim: Simulator, course: str, *, t_max: float, camera=None,
           keep_frames: bool = False, controller: Controller | None = None,
-          on_step: Callable[[Controller], None] | None = None) -> CourseRun:
+          on_step: Callable[[Controller], None] | None = None, deadline: float | None = None) -> CourseRun:
     """Drive ``course`` for at most ``t_max`` seconds with ``program``'s own commands.
 
     ``camera`` is the intrinsics of the simulator's images (``sim.camera`` by default);
     ``controller`` may be given (``keep=True`` to see its node outputs) and ``on_step`` is
-    called with it after every frame (the viewer collects the outputs there).
+    called with it after every frame (the viewer collects the outputs there). Past
+    ``deadline`` (a ``time.perf_counter()`` value) it raises TimeoutError.
     """
     physics_dt, frame_dt = 1.0 / PHYSICS_HZ, 1.0 / CAMERA_HZ
     substeps = round(PHYSICS_HZ / CAMERA_HZ)
@@ -130,6 +131,8 @@ def drive(program: Program, sim: Simulator, course: str, *, t_max: float, camera
     for _ in range(round(t_max * CAMERA_HZ)):
         if t_goal is not None:
             break
+        if deadline is not None and time.perf_counter() > deadline:
+            raise TimeoutError("over the time limit")
         image = obs.image
         if keep_frames:
             frames.append(image)
@@ -296,18 +299,26 @@ class GoalReaching:
     def t_max(self, course: str) -> float:
         return float(self.spec.t_max if self.spec.t_max is not None else self.sim.world.course(course).t_max)
 
-    def runs(self, program: Program, *, keep_frames: bool = False) -> list[CourseRun]:
+    def runs(self, program: Program, *, keep_frames: bool = False, deadline: float | None = None) -> list[CourseRun]:
         """Drive every course."""
         if self.limits is not None:
             program = program.replace(limits=self.limits)
-        return [drive(program, self.sim, c, t_max=self.t_max(c), keep_frames=keep_frames) for c in self.spec.courses]
+        return [drive(program, self.sim, c, t_max=self.t_max(c), keep_frames=keep_frames, deadline=deadline)
+                for c in self.spec.courses]
 
-    def __call__(self, program: Program, *, fit: bool = False) -> Score:
+    def many(self, programs, *, fit: bool = False, time_limit: float | None = None) -> list[Score]:
+        """Score programs one after the other (a program past ``time_limit`` s fails)."""
+        return [self(p, fit=fit, time_limit=time_limit) for p in programs]
+
+    def __call__(self, program: Program, *, fit: bool = False, time_limit: float | None = None) -> Score:
         started = time.perf_counter()
         changed = self.limits is not None and dict(program.limits) != self.limits
         kept = program.replace(limits=self.limits) if self.limits is not None else program
         try:
-            runs = self.runs(kept)
+            runs = self.runs(kept, deadline=started + time_limit if time_limit else None)
+        except TimeoutError:
+            return Score.failed(OBJECTIVES, f"over the time limit of {time_limit:g} s", size=program.size,
+                                seconds=time.perf_counter() - started, details=DETAILS)
         except Exception as error:  # noqa: BLE001 - a failing candidate, not a crash
             return Score.failed(OBJECTIVES, f"{type(error).__name__}: {error}", size=program.size,
                                 seconds=time.perf_counter() - started, details=DETAILS)
