@@ -309,7 +309,12 @@ class ProcessExecutor(Executor):
     def _send(self, w: int, job: _Job) -> int:
         self._next_id += 1
         job.attempts += 1
-        self._procs[w][1].send((self._next_id, job.task))
+        try:
+            self._procs[w][1].send((self._next_id, job.task))
+        except (BrokenPipeError, OSError):  # it died while idle: a new one takes the task
+            self.faults.append(f"worker {w} had died (exit code {self._procs[w][0].exitcode}); started again")
+            self._restart(w)
+            self._procs[w][1].send((self._next_id, job.task))
         return self._next_id
 
     def _run(self, jobs: list[_Job], key: str) -> None:

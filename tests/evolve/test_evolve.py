@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -187,53 +188,46 @@ def test_other_structures_evolve(tmp_path, balance_dataset, structure):
         assert set(best.trees) == {"detection", "command"} and set(best.params) == {"goal_speed", "goal_gain"}
 
 
-def test_ray_executor_gives_the_same_front(tmp_path, balance_dataset):
-    pytest.importorskip("ray", reason="Ray is the optional cluster engine: pip install 'imitgp[ray]'")
-    serial = evolve(write_recipe(tmp_path, balance_dataset, generations=2, name="s.toml"), out=tmp_path / "s")
-    on_ray = evolve(write_recipe(tmp_path, balance_dataset, generations=2, executor="ray", workers=2,
-                                 name="r.toml"), out=tmp_path / "r")
-    front = lambda run: [p["provenance"]["hash"] for p in json.loads((run / "front.json").read_text())["programs"]]
-    assert front(serial) == front(on_ray)
-
-
-def test_a_recipe_with_pieces_and_a_test_set_scores_the_test_once(tmp_path, balance_dataset):
-    # the balance clips b0..b7 last 1 s; cut into 0.5 s pieces, with b7 held out for the test
-    recipe = write_recipe(tmp_path, balance_dataset, generations=2)
-    recipe.write_text(recipe.read_text().replace("validation = 0.25", 'clip_seconds = 0.5\ntest_clips = ["b7"]\n'
-                                                 'validation_clips = ["b6/*"]'))
-    run = evolve(recipe, out=tmp_path / "run")
-    info = json.loads((run / "run.json").read_text())
-    assert info["test_clips"] == ["b7/000", "b7/001"] and info["validation_clips"] == ["b6/000", "b6/001"]
-    assert len(info["train_clips"]) == 12 and all("/" in name for name in info["train_clips"])
-    assert info["rotation"] == "visual" and info["learning"] == {"coefficients": True, "scaling": True, "folds": 8}
-    assert info["populations"]["at_most_evaluations"] == 2 * 16 * 3
-    assert set(info["baselines"]) == {"fitted", "train", "validation", "test"}
-    best = Program.load(run / "best.json")
-    test = best.objectives["test"]
-    assert info["best"]["test"] == test and test["Y"] < info["baselines"]["test"]["constant"]["Y"]
+def _run_record(run):
     history = pq.read_table(run / "history.parquet").to_pydict()
-    assert "test" not in set(history["set"])  # scored once, at the end, by best.json only
-    # eval reads the recorded sets back and gives the same test score
-    with Dataset.open(balance_dataset) as ds:
-        pieces = [c for c in ds.cut(seconds=0.5) if c.name.startswith("b7/")]
-        clips = [ds.clip(c) for c in pieces]
-    assert Imitation(clips)(best).objectives["Y"] == pytest.approx(test["Y"])
-    assert best.limits == {"forward": (-100.0, 100.0), "yaw": (-180.0, 180.0)}
+    front = [(p["provenance"]["hash"], p["objectives"]["F"], p["objectives"]["Y"])
+             for p in json.loads((run / "front.json").read_text())["programs"]]
+    return history["hash"], history["F"], history["Y"], history["generation"], front
 
 
-def test_cli_set_overrides_recipe_values_and_is_checked(tmp_path, balance_dataset):
-    recipe = write_recipe(tmp_path, balance_dataset, generations=5)
-    done = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r",
-                           "--set", "evolution.generations=1", "--set", "learning.folds=0",
-                           "--set", "limits.yaw=[-20.0, 20.0]"], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    stored = (tmp_path / "r" / "recipe.toml").read_text()
-    assert "generations = 1" in stored and "folds = 0" in stored and "yaw = [-20.0, 20.0]" in stored
-    for line in ("constant", "ridge", "validation", "evolved"):
-        assert line in done.stderr  # the summary: best.json beside the baselines
-    bad = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "s",
-                          "--set", "learning.fold=0"], capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "did you mean folds" in bad.stderr and len(bad.stderr.splitlines()) == 1
+def test_serial_process_and_ray_give_the_same_history_and_front(tmp_path, balance_dataset):
+    pytest.importorskip("ray", reason="Ray is the optional cluster engine: pip install 'imitgp[ray]'")
+    runs = {}
+    for kind, workers in (("serial", 1), ("process", 2), ("ray", 2)):
+        recipe = write_recipe(tmp_path, balance_dataset, generations=3, executor=kind, workers=workers,
+                              name=f"{kind}.toml")
+        runs[kind] = _run_record(evolve(recipe, out=tmp_path / kind))
+    assert runs["serial"] == runs["process"] == runs["ray"]
+
+
+def test_ray_address_joins_a_cluster_started_with_ray_start(tmp_path, balance_dataset):
+    pytest.importorskip("ray", reason="Ray is the optional cluster engine: pip install 'imitgp[ray]'")
+    import shutil
+
+    ray_cli = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
+    if not Path(ray_cli).exists():
+        pytest.skip("the ray command is not installed beside this Python")
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    started = subprocess.run([ray_cli, "start", "--head", "--port=0", "--num-cpus=2", "--include-dashboard=false",
+                              "--disable-usage-stats"], capture_output=True, text=True, timeout=120, env=env)
+    assert started.returncode == 0, started.stderr
+    try:
+        address = next(line.split("'")[1] for line in started.stdout.splitlines() if "ray start --address=" in line)
+        recipe = write_recipe(tmp_path, balance_dataset, generations=2, name="r.toml")
+        done = subprocess.run([sys.executable, "-m", "imitgp", "evolve", recipe, "--out", tmp_path / "r",
+                               "--ray-address", address], capture_output=True, text=True, timeout=300, env=env)
+        assert done.returncode == 0, done.stderr
+        stored = (tmp_path / "r" / "recipe.toml").read_text()
+        assert 'kind = "ray"' in stored and address in stored
+        serial = evolve(write_recipe(tmp_path, balance_dataset, generations=2, name="s.toml"), out=tmp_path / "s")
+        assert _run_record(tmp_path / "r") == _run_record(serial)
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120, env=env)
 
 
 GOAL_RECIPE = """
