@@ -88,7 +88,7 @@ class _Work:
             shard = self.built.get(cache_key)
             if shard is None:
                 shard = self.built[cache_key] = self._spec(key).part(units).build_shard()  # type: ignore[attr-defined]
-            return shard.partials(loaded, terms=flag, time_limit=limit), shard.cache.stats()
+            return shard.partials(loaded, terms=flag, time_limit=limit), _stats(shard.cache)
         evaluator = self.built.get((key, None))
         if evaluator is None:
             evaluator = self.built[(key, None)] = self._spec(key).build()
@@ -96,8 +96,16 @@ class _Work:
             scores = evaluator.many(loaded, fit=flag, time_limit=limit)
         else:  # pragma: no cover - every built-in evaluator has many()
             scores = [evaluator(p, fit=flag) for p in loaded]
-        stats = evaluator.cache.stats() if hasattr(evaluator, "cache") else {}
-        return [s.to_json() for s in scores], stats
+        return [s.to_json() for s in scores], _stats(getattr(evaluator, "cache", None))
+
+
+def _stats(cache) -> dict:
+    """A worker's cache statistics and its peak memory (resident set, MB)."""
+    import resource
+
+    out = cache.stats() if cache is not None else {}
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
 
 
 def _worker_main(specs: Mapping[str, EvaluationSpec], requests, replies) -> None:
@@ -160,6 +168,7 @@ class _Stats:
             total = {name: sum(s.get(name, 0) for s in workers.values()) for name in ("hits", "misses", "entries", "bytes")}
             looked = total["hits"] + total["misses"]
             total["hit_rate"] = total["hits"] / looked if looked else None
+            total["peak_rss_mb"] = max((s.get("peak_rss_mb", 0.0) for s in workers.values()), default=0.0)
             out[key] = total
         return out
 
