@@ -512,7 +512,8 @@ def _baselines(plan: Plan, run_info: dict) -> None:
     for phase, described in zip(plan.phases, run_info["phases"]):
         if phase.evaluation != "imitation":
             continue
-        clips = {which: spec.load() for which, spec in phase.specs.items()}  # type: ignore[attr-defined]
+        clips = {which: spec.load() for which, spec in phase.specs.items()  # type: ignore[attr-defined]
+                 if which in ("train", "validation", "test")}  # not test_world: a goal evaluation
         fitted = fit_baselines(clips["train"], ridge_width=plan.recipe.baselines.ridge_width,
                                limits=phase.specs["train"].limits)  # type: ignore[attr-defined]
         scores: dict = {"fitted": fitted.describe()}

@@ -301,3 +301,21 @@ def test_two_phase_evolution_imitates_then_reaches_the_goal(tmp_path):
     mine, theirs = spec.build()(best), spec.build()(reference)
     assert mine.objectives["G"] < theirs.objectives["G"] or mine.objectives["C"] < theirs.objectives["C"]
     assert mine.objectives["G"] == pytest.approx(best.objectives["G"])
+
+
+def test_an_imitation_phase_with_a_test_world_drives_best_json_there(tmp_path):
+    # 6.2: imitate the corridor expert, then drive best.json in the corridor world once
+    corridor = Path(__file__).resolve().parents[2] / "datasets" / "corridor-sim.mcap"
+    recipe = tmp_path / "c.toml"
+    recipe.write_text(f'name = "c"\n[dataset]\npath = "{corridor}"\nclips = ["00[0-5]-*"]\nvalidation = 0.34\n'
+                      'size = [40, 20]\ntest_world = "corridor"\ntest_courses = ["c01", "c06"]\n'
+                      '[structure]\nkind = "command"\nmax_depth = 5\nmax_size = 12\n'
+                      '[evolution]\nislands = 1\npopulation = 6\ngenerations = 1\nseed = 2\n'
+                      '[executor]\nkind = "serial"\n')
+    run = evolve(recipe, out=tmp_path / "run")
+    info = json.loads((run / "run.json").read_text())
+    assert info["baselines"]["validation"]["constant"]["Y"] > 0  # baselines beside a closed-loop test
+    best = json.loads((run / "best.json").read_text())
+    driven = best["objectives"]["test_world"]
+    assert driven["world"] == "corridor" and [c["course"] for c in driven["courses"]] == ["c01", "c06"]
+    assert {"G", "C", "reached"} <= set(driven)
