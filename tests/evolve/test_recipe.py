@@ -15,12 +15,17 @@ RECIPES = Path(__file__).resolve().parents[2] / "recipes"
 @pytest.mark.parametrize("name", ["corridor.toml", "corridor-paper.toml",
                                   *sorted(p.relative_to(RECIPES).as_posix() for p in (RECIPES / "paper").glob("*.toml"))])
 def test_shipped_recipes_load_and_plan(name):
-    from imitgp.evolve.run import prepare
+    from imitgp.evolve.run import _baselines, _datasets, _run_info, prepare
 
     recipe = load_recipe(RECIPES / name)
     assert recipe.total_generations > 0
     plan = prepare(recipe)
     assert plan.phases and all("train" in phase.specs for phase in plan.phases)
+    # what evolve does before the first generation: describe the run, fit the baselines
+    info = _run_info(plan, recipe, _datasets(plan))
+    _baselines(plan, info)
+    imitating = any(phase.evaluation == "imitation" for phase in plan.phases)
+    assert (info["baselines"] is not None) == (imitating and recipe.baselines.enabled)
     if name.endswith("-paper.toml"):  # the paper's scale: 4 islands of 100, 100 generations
         assert (recipe.evolution.islands, recipe.evolution.population, recipe.total_generations) == (4, 100, 100)
 
