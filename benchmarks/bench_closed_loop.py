@@ -24,8 +24,7 @@ from imitgp.sim.env import SimWorld
 from imitgp.sim.goal import drive
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = [ROOT / "recipes" / "programs" / name for name in
-           ("reference-flow-balance.json", "corridor-evolved.json")]
+SHIPPED = ["reference-flow-balance", "corridor-evolved"]  # shipped controllers (imitgp/program/controllers)
 
 
 class _Timed:
@@ -64,7 +63,9 @@ def measure(program: Program, world: str, courses: tuple[str, ...], size: tuple[
 
 def main(argv: list[str]) -> None:
     cv2.setNumThreads(1)  # one core, as one evaluation in a worker
-    paths = [Path(p) for p in argv] or [p for p in SHIPPED if p.is_file()]
+    from imitgp.program import shipped
+
+    paths = list(argv) or [name for name in SHIPPED if shipped.controller(name) is not None]
     print("closed loop on one core: bookshelves courses a-d, 20 s each at most (10 Hz camera, 50 Hz physics)")
     print(f"{'program':<34} {'camera':>8} {'frames':>7} {'render ms':>10} {'program ms':>11} {'other ms':>9} "
           f"{'sim s / wall s':>15}")
@@ -74,7 +75,7 @@ def main(argv: list[str]) -> None:
         sizes = {(int(camera.get("width", 320)), int(camera.get("height", 160))), (320, 160), (160, 80)}
         for size in sorted(sizes, reverse=True):
             r = measure(program, "bookshelves", ("a", "b", "c", "d"), size, 20.0)
-            print(f"{path.name:<34} {size[0]:>4}x{size[1]:<3} {r['frames']:>7} {r['render_ms']:>10.3f} "
+            print(f"{Path(path).stem:<34} {size[0]:>4}x{size[1]:<3} {r['frames']:>7} {r['render_ms']:>10.3f} "
                   f"{r['program_ms']:>11.3f} {r['other_ms']:>9.3f} {r['realtime']:>14.0f}x")
 
 

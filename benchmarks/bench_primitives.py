@@ -21,9 +21,11 @@ import numpy as np
 
 from imitgp.data.camera import Camera
 from imitgp.evaluate._nodes import apply_clip, apply_step
-from imitgp.program.types import Window
-from imitgp.vision import all_primitives, flow
-from imitgp.vision.registry import FrameContext
+from imitgp.kinds import Window
+import imitgp.vision  # noqa: F401  (registers the built-in primitives)
+from imitgp.registry import primitives as all_primitives
+from imitgp.vision import flow
+from imitgp.registry import FrameContext
 from imitgp.vision.spatial import LAPLACIAN_KERNEL, SOBEL_KERNELS, gabor_kernel
 
 T, W, H = 25, 320, 160

@@ -17,7 +17,7 @@ from pathlib import Path
 from imitgp.data.reader import Dataset
 from imitgp.evaluate import clip_context, run_batched
 from imitgp.program.tree import Program, node
-from imitgp.program.types import Window
+from imitgp.kinds import Window
 
 
 def bench_program() -> Program:

@@ -13,8 +13,11 @@ __all__ = [
     "GrammarError",
     "ImitgpError",
     "ImportSourceError",
+    "OptionError",
+    "OutputError",
     "ProgramError",
     "RecipeError",
+    "RunError",
     "RunInterrupted",
     "WorldError",
 ]
@@ -32,12 +35,25 @@ class ImportSourceError(ImitgpError):
     """A source handed to ``imitgp record`` (video, CSV, bag, tub) cannot be used."""
 
 
+class OptionError(ImitgpError):
+    """A command-line option's value is out of range (the message names the option)."""
+
+
+class OutputError(ImitgpError):
+    """An output cannot be written where asked: it is an input, exists (without --force),
+    or its folder is missing."""
+
+
 class WorldError(ImitgpError):
     """A world file of the built-in simulator is malformed."""
 
 
 class RecipeError(ImitgpError):
     """An experiment recipe is malformed."""
+
+
+class RunError(ImitgpError):
+    """A run directory is missing, damaged, or belongs to another recipe, seed or dataset."""
 
 
 class GrammarError(ImitgpError):

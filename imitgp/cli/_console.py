@@ -7,6 +7,31 @@ import sys
 from collections.abc import Callable, Iterator
 
 
+def checked(check: Callable, value, what: str):
+    """``check(value, what)``, its ValueError turned into a one-line OptionError."""
+    from imitgp.errors import OptionError
+
+    try:
+        return check(value, what)
+    except ValueError as error:
+        raise OptionError(str(error)) from None
+
+
+def finite_range(value: float | None, what: str, *, low: float, high: float, low_open: bool = True) -> float | None:
+    """``value`` (None passes) if finite and in (low, high] (or [low, high]); else OptionError."""
+    import math
+
+    from imitgp.errors import OptionError
+
+    if value is None:
+        return None
+    above = value > low if low_open else value >= low
+    if not (math.isfinite(value) and above and value <= high):
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise OptionError(f"{what} must be a number in {interval}, got {value}")
+    return value
+
+
 def info(message: str) -> None:
     """A status line on stderr (stdout stays for results, e.g. --json)."""
     print(message, file=sys.stderr)

@@ -1,15 +1,16 @@
-"""``imitgp datasets``: look into dataset files."""
+"""``imitgp datasets``: look into dataset files and export them (clips, ROS 2 bags)."""
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-app = typer.Typer(help="Look into dataset files (MCAP).", no_args_is_help=True)
+from imitgp.cli import _console
+
+app = typer.Typer(help="Look into dataset files (MCAP) and export them.", no_args_is_help=True)
 
 
 def _format_info(d: dict) -> str:
@@ -80,27 +81,63 @@ def info(
 @app.command()
 def export(
     file: Annotated[Path, typer.Argument(help="The dataset (.mcap).", show_default=False)],
-    clip: Annotated[str, typer.Option("--clip", "-c", help="The clip's name (see datasets info).",
-                                      show_default=False)],
+    clip: Annotated[str | None, typer.Option("--clip", "-c", help="The clip to export with --video/--csv "
+                                             "(see datasets info).", show_default=False)] = None,
     video: Annotated[Path | None, typer.Option(
-        help="Write the frames as a video: .avi (MJPG), .mp4 (mp4v) or .mkv (lossless FFV1).",
+        help="Write the clip's frames as a video: .avi (MJPG), .mp4 (mp4v) or .mkv (lossless FFV1).",
         show_default=False)] = None,
     csv: Annotated[Path | None, typer.Option(
-        help="Write the per-frame commands as CSV time_s,forward_mps,yaw_radps "
+        help="Write the clip's per-frame commands as CSV time_s,forward_mps,yaw_radps "
              "(the format record --from-video reads).", show_default=False)] = None,
+    rosbag2: Annotated[Path | None, typer.Option(
+        "--rosbag2", help="Write the whole dataset as a ROS 2 bag folder (metadata.yaml + MCAP storage; "
+        "every message as it is, clips in custom_data) for ros2 bag info/play DIR.",
+        show_default=False)] = None,
+    force: Annotated[bool, typer.Option("--force", "-f", help="Replace an existing --video or --csv file, "
+                                        "or a --rosbag2 folder that is not empty.")] = False,
 ) -> None:
-    """Export one clip as a video and/or a command CSV, for other tools."""
-    from imitgp.data.export import write_clip_csv, write_clip_video
-    from imitgp.data.reader import Dataset
+    """Export one clip as a video and/or a command CSV, or the whole dataset as a ROS 2 bag.
+
+    Examples:
+
+      imitgp datasets export lab.mcap --clip clip-001 --video c.mkv --csv c.csv
+
+      imitgp datasets export lab.mcap --rosbag2 bags/lab    # then: ros2 bag play bags/lab
+    """
     from imitgp.errors import DatasetError
 
-    if video is None and csv is None:
-        raise DatasetError("give --video FILE and/or --csv FILE to say what to export")
+    if video is None and csv is None and rosbag2 is None:
+        raise DatasetError("give --video FILE, --csv FILE and/or --rosbag2 DIR to say what to export")
+    if (video is not None or csv is not None) and clip is None:
+        raise DatasetError("--video and --csv export one clip: give --clip NAME (see imitgp datasets info)")
+    if clip is not None and video is None and csv is None:
+        raise DatasetError("--clip chooses the clip of --video/--csv; --rosbag2 exports every clip")
+    from imitgp._files import check_output
+    from imitgp.data.export import video_fourcc
+
+    reading = ((file, "the dataset being read"),)
+    if video is not None:
+        check_output(video, force=force, inputs=reading, what="--video")
+        video_fourcc(video)
+    if csv is not None:
+        check_output(csv, force=force, inputs=(*reading, (video, "the --video output")), what="--csv")
+    from imitgp.data.reader import Dataset
+
     with Dataset.open(file) as ds:
-        data = ds.clip(clip)
+        data = ds.clip(clip) if clip is not None else None  # a wrong clip name fails before any writing
+        if rosbag2 is not None:
+            from imitgp.data.export_rosbag2 import export_rosbag2
+
+            bag = export_rosbag2(ds, rosbag2, force=force)
+            _console.info(f"wrote {bag.path}: {bag.messages} messages on {len(bag.topics)} topics, "
+                          f"{bag.clips} clips (ros2 bag info {bag.path})")
+    if data is None:
+        return
+    from imitgp.data.export import write_clip_csv, write_clip_video
+
     if video is not None:
         write_clip_video(data, video)
-        print(f"wrote {video}: {len(data)} frames", file=sys.stderr)
+        _console.info(f"wrote {video}: {len(data)} frames")
     if csv is not None:
         write_clip_csv(data, csv)
-        print(f"wrote {csv}: {len(data)} commands", file=sys.stderr)
+        _console.info(f"wrote {csv}: {len(data)} commands")

@@ -19,11 +19,12 @@ def drive(
     commands_out: Annotated[Path | None, typer.Option(
         help="Write the commands as CSV time_s,forward_mps,yaw_radps (SI; the format "
              "record --from-video reads). Default: print them to stdout.", show_default=False)] = None,
-    hfov: Annotated[float, typer.Option(
-        help="Horizontal field of view of the video's camera, degrees (used when the program "
-             "records no camera).")] = 100.0,
+    hfov: Annotated[float | None, typer.Option(
+        help="Horizontal field of view of the video's camera, degrees, when the program records no "
+             "camera. Default: 60, as record --from-video.", show_default=False)] = None,
     fps: Annotated[float | None, typer.Option(
         help="Frame rate, when the video states none or a wrong one.", show_default=False)] = None,
+    force: Annotated[bool, typer.Option("--force", "-f", help="Replace an existing --commands-out file.")] = False,
     rotation: Annotated[str, typer.Option(
         help="Rotation to de-rotate optical flow by: visual (estimated from consecutive frames, as "
              "fitness does without odometry) or none.")] = "visual",
@@ -44,6 +45,15 @@ def drive(
     from imitgp.evaluate.streaming import Controller
     from imitgp.program.tree import Program
 
+    from imitgp._files import atomic_write_text, check_output
+    from imitgp.cli._console import checked
+    from imitgp.data.camera import check_hfov
+
+    if commands_out is not None:
+        check_output(commands_out, force=force, what="--commands-out",
+                     inputs=((video, "the video being read"), (program, "the program being run")))
+    if hfov is not None:
+        checked(check_hfov, hfov, "--hfov")
     controller_program = Program.load(program)
     camera_info = controller_program.camera
     capture, rate, count = open_video(video, fps)
@@ -52,8 +62,11 @@ def drive(
     else:
         import cv2
 
+        from imitgp.data.importers._common import DEFAULT_SIZE
+        from imitgp.data.importers.video import DEFAULT_VIDEO_HFOV_DEG
+
         native = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-        camera = Camera.from_hfov(*native, hfov).resized(320, 160)
+        camera = Camera.from_hfov(*native, hfov if hfov is not None else DEFAULT_VIDEO_HFOV_DEG).resized(*DEFAULT_SIZE)
     if rotation not in ("visual", "none"):
         from imitgp.errors import ImitgpError
 
@@ -67,7 +80,7 @@ def drive(
             update(index + 1)
     lines = ["time_s,forward_mps,yaw_radps"] + [f"{t:.6f},{v:.9g},{w:.9g}" for t, v, w in rows]
     if commands_out is not None:
-        commands_out.write_text("\n".join(lines) + "\n")
+        atomic_write_text(commands_out, "\n".join(lines) + "\n")
     else:
         sys.stdout.write("\n".join(lines) + "\n")
     yaw_degps = np.degrees([w for _, _, w in rows])

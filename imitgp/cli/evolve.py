@@ -26,10 +26,11 @@ def evolve(
     out: Annotated[Path | None, typer.Option(
         help="Run directory. Default: the recipe's [output] dir, else runs/<name> (runs/<name>-2... "
              "when taken).", show_default=False)] = None,
-    seed: Annotated[int | None, typer.Option(help="Override the recipe's random seed.",
+    seed: Annotated[int | None, typer.Option(help="Override the recipe's random seed (0 or more).", min=0,
                                                 show_default=False)] = None,
     workers: Annotated[int | None, typer.Option(
-        help="Worker processes (0: all cores). Default: the recipe's.", show_default=False)] = None,
+        help="Worker processes (0: all cores). Default: the recipe's.", min=0, max=1024,
+        show_default=False)] = None,
     resume: Annotated[Path | None, typer.Option(
         help="Continue a stopped run from its checkpoint (same recipe and seed).", show_default=False)] = None,
     set_: Annotated[list[str] | None, typer.Option(
@@ -184,6 +185,8 @@ def evaluate(
         rich_help_panel="Goal reaching (closed loop)",
         help="With --world: draw the trajectories on the world's map (PNG), as Figs. 9-12 of the paper.",
         show_default=False)] = None,
+    force: Annotated[bool, typer.Option("--force", "-f", rich_help_panel="Goal reaching (closed loop)",
+                                        help="Replace an existing --plot file.")] = False,
     per_clip: Annotated[bool, typer.Option("--per-clip", help="Also list every clip's scores.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
 ) -> None:
@@ -198,8 +201,17 @@ def evaluate(
     Goal reaching: the streaming controller drives with its own commands, seeing the 10 Hz
     camera (at the program's camera size), the rotation since the last frame and the target.
     """
+    from imitgp.cli._console import finite_range
     from imitgp.program.tree import Program
 
+    finite_range(t_max, "--t-max", low=0.0, high=3600.0)
+    finite_range(clip_seconds, "--clip-seconds", low=0.0, high=86400.0)
+    if plot is not None:
+        from imitgp._files import check_output
+        from imitgp.sim.render import check_image_path
+
+        check_output(plot, force=force, what="--plot", inputs=((program, "the program being scored"),))
+        check_image_path(plot)
     loaded = Program.load(program)
     if world is not None:
         _evaluate_in_world(program, loaded, world, courses, t_max, plot, as_json)

@@ -22,7 +22,43 @@ def _cell(value: float) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.4g}"
 
 
-def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, as_json: bool) -> None:
+def _open_viewer(program, *, save: Path | None, spawn: bool, serve: bool, web_port: int, grpc_port: int,
+                 **options):
+    """``open_recording``, where ``--rerun`` serves the web viewer when no viewer window opens.
+
+    Prints the address when serving; returns the recording and whether it is served.
+    """
+    from imitgp.view._display import busy_port, start_viewer, without_viewer
+    from imitgp.view.rerun_program import open_recording
+
+    fallback = start_viewer() if spawn else None  # None: a viewer listens, rec.spawn connects to it
+    if fallback is not None:
+        spawn, serve = False, True
+
+    def cannot_serve(why: str) -> ImitgpError:
+        if fallback is not None:
+            return ImitgpError(without_viewer(f"{fallback}, and the web viewer cannot be served ({why})"))
+        return ImitgpError(f"cannot serve the web viewer ({why}): choose other ports with --web-port and "
+                           "--grpc-port, or write a recording with --save FILE")
+
+    busy = busy_port(grpc_port, web_port) if serve else None
+    if busy is not None:
+        raise cannot_serve(f"port {busy} is in use")
+    try:
+        recording, url = open_recording(program, save=save, spawn=spawn, serve=serve, web_port=web_port,
+                                        grpc_port=grpc_port, **options)
+    except RuntimeError as error:  # Rerun's "Failed to listen: Address already in use"
+        if not serve:
+            raise
+        raise cannot_serve(str(error)) from None
+    if url:
+        info(without_viewer(fallback, url=url, ports=(web_port, grpc_port)) if fallback is not None
+             else f"serving the viewer at {url} (Ctrl-C to stop)")
+    return recording, serve
+
+
+def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, as_json: bool,
+                 final: Path | None = None) -> None:
     """A run directory: the Rerun run view, or (no viewer) its best program and front."""
     import json
 
@@ -32,11 +68,15 @@ def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, 
     if serve:
         raise ImitgpError("inspect: --serve is for programs; for a run use --rerun or --save FILE")
     if spawn or save is not None:
+        from imitgp.view._display import start_viewer, without_viewer
         from imitgp.view.rerun_run import inspect_run
 
-        inspect_run(run_dir, save=save, spawn=spawn)
-        if save is not None:
-            info(f"wrote {save}")
+        fallback = start_viewer() if spawn else None  # no viewer window: write RUN_DIR/run.rrd
+        saved = inspect_run(run_dir, save=save, spawn=spawn and fallback is None)
+        if fallback is not None:
+            info(without_viewer(fallback, rrd=saved))
+        elif save is not None:
+            info(f"wrote {final or save}")
         return
     front = load_front(run_dir)
     best_path = run_dir / "best.json"
@@ -59,7 +99,7 @@ def _inspect_run(run_dir: Path, *, spawn: bool, save: Path | None, serve: bool, 
 
 def _inspect_course(path: Path, program, world: str, course: str | None, t_max: float | None, *, spawn: bool,
                     save: Path | None, serve: bool, web_port: int, grpc_port: int, jpeg_quality: int,
-                    as_json: bool) -> None:
+                    as_json: bool, final: Path | None = None) -> None:
     """A closed-loop course: the scores, or every node frame by frame with the path on the map."""
     from imitgp.data.camera import Camera
     from imitgp.evaluate.streaming import Controller
@@ -86,13 +126,11 @@ def _inspect_course(path: Path, program, world: str, course: str | None, t_max: 
             print(f"\n{sim.world.name} course {name}: {verdict}; G {run.G:.2f} s, C {run.C:.2f} s, closest "
                   f"{run.d_min:.2f} m from the goal, {run.faults} faulty frames")
         return
-    from imitgp.view.rerun_program import course_blueprint, log_course, open_recording
+    from imitgp.view.rerun_program import course_blueprint, log_course
 
-    recording, url = open_recording(program, save=save, spawn=spawn, serve=serve, web_port=web_port,
+    recording, serve = _open_viewer(program, save=save, spawn=spawn, serve=serve, web_port=web_port,
                                     grpc_port=grpc_port, blueprint=course_blueprint(program),
                                     recording_id=f"{program.hash}-{sim.world.name}-{name}")
-    if url:
-        info(f"serving the viewer at {url} (Ctrl-C to stop)")
     log_course(program, run, outputs, sim.world, Camera.from_dict(sim.camera.to_dict()), recording=recording,
                jpeg_quality=jpeg_quality or None)
     recording.flush()
@@ -106,7 +144,7 @@ def _inspect_course(path: Path, program, world: str, course: str | None, t_max: 
             pass
     recording.disconnect()
     if save is not None:
-        info(f"wrote {save} ({save.stat().st_size / 1e6:.1f} MB, {len(run.frames)} frames of {sim.world.name} "
+        info(f"wrote {final or save} ({save.stat().st_size / 1e6:.1f} MB, {len(run.frames)} frames of {sim.world.name} "
              f"course {name}: {'reached' if run.reached else 'not reached'}, G {run.G:.1f}, C {run.C:.1f})")
 
 
@@ -133,6 +171,8 @@ def inspect(
     save: Annotated[Path | None, typer.Option(
         rich_help_panel="Viewer", help="Write a Rerun recording (.rrd) instead of showing it.",
         show_default=False)] = None,
+    force: Annotated[bool, typer.Option("--force", "-f", rich_help_panel="Viewer",
+                                        help="Replace an existing --save file.")] = False,
     serve: Annotated[bool, typer.Option(
         "--serve", rich_help_panel="Viewer",
         help="Serve the Rerun web viewer; prints its address and waits for Ctrl-C.")] = False,
@@ -169,24 +209,49 @@ def inspect(
 
       imitgp inspect best.json --world bookshelves --course a --save run.rrd   (closed loop)
     """
+    from imitgp.cli._console import finite_range
+
+    if sum((spawn, save is not None, serve)) > 1:
+        raise ImitgpError("inspect: give one of --rerun, --save FILE, --serve")
+    finite_range(clip_seconds, "--clip-seconds", low=0.0, high=86400.0)
+    finite_range(t_max, "--t-max", low=0.0, high=3600.0)
+    rotation = RotationSource(rotation).value
+    final = save
+    if save is not None:  # written under a temporary name, renamed when complete
+        from imitgp._files import check_output, partial_path
+
+        check_output(save, force=force, what="--save", inputs=((program, "the program being inspected"),
+                                                               (dataset, "the dataset being read")))
+        save = partial_path(save, keep_suffix=True)
+    try:
+        _inspect(program, dataset, clip, all_clips, clip_seconds, rotation, resize, as_json, spawn, save, serve,
+                 web_port, grpc_port, jpeg_quality, world, course, t_max, final)
+    except BaseException:
+        if save is not None:
+            save.unlink(missing_ok=True)
+        raise
+    if save is not None and save.is_file():
+        save.replace(final)  # type: ignore[arg-type]
+
+
+def _inspect(program: Path, dataset, clip, all_clips, clip_seconds, rotation, resize, as_json, spawn, save, serve,
+             web_port, grpc_port, jpeg_quality, world, course, t_max, final) -> None:
     from imitgp.evaluate import clip_context, run_batched
     from imitgp.evaluate.context import rotation_source
     from imitgp.evaluate.objectives import imitation_score, mean_scores
     from imitgp.evaluate.scoring import program_data
     from imitgp.program.tree import Program
 
-    if sum((spawn, save is not None, serve)) > 1:
-        raise ImitgpError("inspect: give one of --rerun, --save FILE, --serve")
-    rotation = RotationSource(rotation).value
     if program.is_dir():
-        _inspect_run(program, spawn=spawn, save=save, serve=serve, as_json=as_json)
+        _inspect_run(program, spawn=spawn, save=save, serve=serve, as_json=as_json, final=final)
         return
     if all_clips and clip is not None:
         raise ImitgpError("inspect: give --clip NAME or --all, not both")
     loaded = Program.load(program)
     if world is not None:
         _inspect_course(program, loaded, world, course, t_max, spawn=spawn, save=save, serve=serve,
-                        web_port=web_port, grpc_port=grpc_port, jpeg_quality=jpeg_quality, as_json=as_json)
+                        web_port=web_port, grpc_port=grpc_port, jpeg_quality=jpeg_quality, as_json=as_json,
+                        final=final)
         return
     if course is not None or t_max is not None:
         raise ImitgpError("inspect: --course and --t-max go with --world WORLD")
@@ -199,14 +264,12 @@ def inspect(
     source = data.path
     used = sorted({rotation_source(c, rotation) for c in chosen})
 
-    recording = url = None
+    recording = None
     if viewing:
-        from imitgp.view.rerun_program import log_program, log_summary, open_recording
+        from imitgp.view.rerun_program import log_program, log_summary
 
-        recording, url = open_recording(loaded, save=save, spawn=spawn, serve=serve, web_port=web_port,
+        recording, serve = _open_viewer(loaded, save=save, spawn=spawn, serve=serve, web_port=web_port,
                                         grpc_port=grpc_port)
-        if url:
-            info(f"serving the viewer at {url} (Ctrl-C to stop)")
     scores, errors = [], {}
     first_frame, start_ns = 0, None
     for data_clip in chosen:
@@ -239,7 +302,7 @@ def inspect(
                 pass
         recording.disconnect()
         if save is not None:
-            info(f"wrote {save} ({save.stat().st_size / 1e6:.1f} MB, {first_frame} frames, "
+            info(f"wrote {final or save} ({save.stat().st_size / 1e6:.1f} MB, {first_frame} frames, "
                  f"{len(scores)} clip{'s' if len(scores) != 1 else ''})")
         return
 

@@ -1,4 +1,4 @@
-"""``imitgp primitives`` and ``imitgp show``: what programs are made of, and one program."""
+"""``imitgp primitives``, ``imitgp grammars`` and ``imitgp show``: what programs are made of, and one program."""
 
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ def primitives(
 ) -> None:
     """List the registered primitives: signature, parameters with their Table 1
     distributions, and what each computes."""
-    from imitgp.vision import all_primitives
+    import imitgp.vision  # noqa: F401  (registers the built-in primitives)
+    from imitgp.registry import primitives as all_primitives
 
     table = [p for p in all_primitives().values() if extensions or not p.extension]
     if as_json:
@@ -36,8 +37,31 @@ def primitives(
                 print(f"      {name}: {spec.describe()}")
 
 
+def grammars(
+    name: Annotated[str | None, typer.Argument(help="A shipped grammar to print (TOML), e.g. command.",
+                                               show_default=False)] = None,
+) -> None:
+    """List the grammars shipped with imitgp, or print one (to copy and edit: recipes take a
+    grammar file as \\[structure] grammar)."""
+    from imitgp.errors import GrammarError
+    from imitgp.program import shipped
+    from imitgp.program.grammar import load_grammar
+
+    if name is not None:
+        resource = shipped.grammar(name)
+        if resource is None:
+            raise GrammarError(f"{name}: not a shipped grammar (shipped: {', '.join(shipped.grammars())})")
+        print(resource.read_text(encoding="utf-8"), end="")
+        return
+    for known in shipped.grammars():
+        grammar = load_grammar(known)
+        print(f"{known:<22} {grammar.description}")
+    print("\ncontrollers (programs, e.g. seeds = [\"reference-flow-balance\"]): " + ", ".join(shipped.controllers()))
+
+
 def show(
-    program: Annotated[Path, typer.Argument(help="A program JSON file.", show_default=False)],
+    program: Annotated[Path, typer.Argument(help="A program JSON file, or a shipped controller's name "
+                                                 "(reference-flow-balance).", show_default=False)],
     as_json: Annotated[bool, typer.Option("--json", help="Print the checked program as JSON.")] = False,
 ) -> None:
     """Check a program file and print it as an indented tree with its parameters."""

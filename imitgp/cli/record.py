@@ -3,6 +3,8 @@ Donkeycar tub, or expert drives in the built-in simulator."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
@@ -36,6 +38,8 @@ def _ranges(text: str | None) -> list[tuple[float, float]] | None:
         except ValueError:
             raise ImportSourceError(
                 f"--clip-ranges: {part!r} is not START:END in seconds, e.g. 0:2.5,3:5.5") from None
+        if not (math.isfinite(start) and math.isfinite(end) and 0 <= start < end):
+            raise ImportSourceError(f"--clip-ranges: {part!r} must be START:END seconds with 0 <= START < END")
         ranges.append((start, end))
     return ranges
 
@@ -110,7 +114,7 @@ def record(
         rich_help_panel=SIM, show_default=False)] = None,
     seconds: Annotated[float | None, typer.Option(
         help="With --sim: length of each clip in seconds.", rich_help_panel=SIM, show_default=False)] = None,
-    seed: Annotated[int, typer.Option(help="With --sim: random seed (starts, command noise).",
+    seed: Annotated[int, typer.Option(help="With --sim: random seed (starts, command noise).", min=0,
                                       rich_help_panel=SIM)] = 0,
     force: Annotated[bool, typer.Option("--force", "-f", help="Overwrite OUTPUT if it exists.")] = False,
 ) -> None:
@@ -129,7 +133,7 @@ def record(
 
       imitgp record --sim corridor --expert -o corridor-sim.mcap
     """
-    from imitgp.data.importers._common import ClipPlan, parse_size
+    from imitgp.data.importers._common import parse_size
 
     given = [name for name, value in (("--from-video", from_video), ("--from-bag", from_bag),
                                       ("--from-tub", from_tub), ("--sim", sim)) if value is not None]
@@ -137,15 +141,28 @@ def record(
         raise ImportSourceError(
             "give exactly one source: --from-video (with --commands), --from-bag, --from-tub or --sim"
             + (f" (got {', '.join(given)})" if given else ""))
-    if output.exists() and not force:
-        raise ImportSourceError(f"{output}: exists already; use --force to overwrite it")
-    if output.suffix != ".mcap":
-        info(f"note: {output} does not end in .mcap; other tools may not recognise it")
+    from imitgp._files import check_output
+    from imitgp.cli._console import checked, finite_range
+    from imitgp.data.camera import MAX_SIDE, check_hfov
+
+    check_output(output, force=force, what="-o", inputs=(
+        (from_video, "the video being read"), (commands, "the command log being read")))
     if clip_seconds is not None and clip_ranges is not None:
         raise ImportSourceError("give --clip-seconds or --clip-ranges, not both")
-    if clip_seconds is not None and not clip_seconds > 0:
-        raise ImportSourceError(f"--clip-seconds must be positive, got {clip_seconds}")
+    finite_range(clip_seconds, "--clip-seconds", low=0.0, high=86400.0)
+    finite_range(gap, "--gap", low=0.0, high=86400.0)
+    finite_range(fps, "--fps", low=0.0, high=1000.0)
+    finite_range(seconds, "--seconds", low=0.0, high=3600.0)
+    finite_range(clips, "--clips", low=1, high=10000, low_open=False)
+    finite_range(max_yaw_deg, "--max-yaw-deg", low=0.0, high=3600.0)
+    finite_range(max_forward, "--max-forward", low=0.0, high=100.0)
+    if hfov is not None:
+        checked(check_hfov, hfov, "--hfov")
+    if output.suffix != ".mcap":
+        info(f"note: {output} does not end in .mcap; other tools may not recognise it")
     frame_size = parse_size(size) if size else None
+    if frame_size is not None and max(frame_size) > MAX_SIDE:
+        raise ImportSourceError(f"--size {size}: at most {MAX_SIDE} pixels a side")
     ranges = _ranges(clip_ranges)
 
     if sim is not None:
@@ -153,34 +170,34 @@ def record(
                     seed=seed, size=frame_size, hfov=hfov)
         return
 
+    # only what the user gave: every default (size, field of view, how clips are cut) is the
+    # importer's own, the same from the command line and from Python
+    given = {key: value for key, value in (("size", frame_size), ("hfov_deg", hfov)) if value is not None}
+    cut = {key: value for key, value in (("seconds", clip_seconds), ("ranges", ranges), ("gap_s", gap))
+           if value is not None}
     with progress_bar(f"recording {output.name}") as update:
         if from_video is not None:
-            from imitgp.data.importers.video import import_video
+            from imitgp.data.importers import video
 
             if commands is None:
                 raise ImportSourceError("--from-video needs --commands CSV (time_s,forward_mps,yaw_radps)")
-            summary = import_video(
-                from_video, commands, output, hfov_deg=hfov if hfov is not None else 60.0,
-                size=frame_size or (320, 160), fps=fps,
-                plan=ClipPlan(seconds=clip_seconds, ranges=ranges, gap_s=gap),
-                image_format=image_format.value, progress=update)
+            summary = video.import_video(
+                from_video, commands, output, fps=fps, plan=dataclasses.replace(video.DEFAULT_PLAN, **cut),
+                image_format=image_format.value, progress=update, **given)
         elif from_bag is not None:
-            from imitgp.data.importers.bag import import_bag
+            from imitgp.data.importers import bag
 
-            summary = import_bag(
-                from_bag, output, image_topic=image_topic, cmd_topic=cmd_topic,
-                size=frame_size or (320, 160), hfov_deg=hfov, allow_no_commands=no_commands,
-                plan=ClipPlan(seconds=clip_seconds, ranges=ranges, gap_s=gap if gap is not None else 1.0),
-                image_format=image_format.value, progress=update)
+            summary = bag.import_bag(
+                from_bag, output, image_topic=image_topic, cmd_topic=cmd_topic, allow_no_commands=no_commands,
+                plan=dataclasses.replace(bag.DEFAULT_PLAN, **cut), image_format=image_format.value,
+                progress=update, **given)
         else:
-            from imitgp.data.importers.tub import import_tub
+            from imitgp.data.importers import tub
 
-            summary = import_tub(
+            summary = tub.import_tub(
                 from_tub, output, max_yaw_deg=max_yaw_deg, max_forward_mps=max_forward,
-                invert_angle=invert_angle, size=frame_size, hfov_deg=hfov if hfov is not None else 120.0,
-                plan=ClipPlan(seconds=clip_seconds, ranges=ranges, gap_s=gap if gap is not None else 0.5,
-                              prefix="seg-", segments=True),
-                image_format=image_format.value, progress=update)
+                invert_angle=invert_angle, plan=dataclasses.replace(tub.DEFAULT_PLAN, **cut),
+                image_format=image_format.value, progress=update, **given)
     cam = summary.camera
     info(f"wrote {summary.output}: {summary.frames} frames {cam.width}x{cam.height}, "
          f"{summary.commands} commands, {summary.clips} clips, {summary.duration_s:.1f} s")
@@ -195,7 +212,6 @@ def _record_sim(world: str, output: Path, *, expert: bool, courses: str | None, 
     with progress_bar(f"driving {world}") as update:
         summary = record_demonstrations(
             world, output, courses=courses.split(",") if courses else None, clips=clips,
-            seconds=seconds, seed=seed, size=size or (320, 160),
-            hfov_deg=hfov if hfov is not None else 100.0,
-            progress=lambda done, total: update(done))
+            seconds=seconds, seed=seed, progress=lambda done, total: update(done),
+            **{key: value for key, value in (("size", size), ("hfov_deg", hfov)) if value is not None})
     info(f"wrote {output}: " + ", ".join(f"{k} {v}" for k, v in summary.items()))

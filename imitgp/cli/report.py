@@ -43,8 +43,13 @@ def report(
     info(f"wrote {written.markdown} and {len(written.pictures)} pictures "
          f"({', '.join(p.name for p in written.pictures.values())})")
     if rrd or spawn:
+        from imitgp.view._display import start_viewer, without_viewer
         from imitgp.view.rerun_run import inspect_run
 
-        saved = inspect_run(run_dir, save=target / "run.rrd" if rrd else None, spawn=spawn)
-        if saved is not None:
+        fallback = start_viewer() if spawn else None  # no viewer window: write OUT/run.rrd instead
+        saved = inspect_run(run_dir, save=target / "run.rrd" if rrd or fallback is not None else None,
+                            spawn=spawn and fallback is None)
+        if fallback is not None:
+            info(without_viewer(fallback, rrd=saved))
+        elif saved is not None:
             info(f"wrote {saved} ({saved.stat().st_size / 1e6:.1f} MB): open it with `rerun {saved}`")

@@ -26,9 +26,10 @@ def render(
     course: Annotated[str | None, typer.Option(help="Course for --view (default: the first).",
                                                   show_default=False)] = None,
     expert: Annotated[bool, typer.Option(help="Draw the expert's trajectories on the map.")] = False,
-    width: Annotated[int, typer.Option(help="Camera image width in pixels.")] = 320,
-    height: Annotated[int, typer.Option(help="Camera image height in pixels.")] = 160,
-    hfov: Annotated[float, typer.Option(help="Horizontal field of view in degrees.")] = 100.0,
+    width: Annotated[int, typer.Option(help="Camera image width in pixels (1-8192).")] = 320,
+    height: Annotated[int, typer.Option(help="Camera image height in pixels (1-8192).")] = 160,
+    hfov: Annotated[float, typer.Option(help="Horizontal field of view in degrees, in (0, 180).")] = 100.0,
+    force: Annotated[bool, typer.Option("--force", "-f", help="Replace existing --map / --view files.")] = False,
 ) -> None:
     """Draw a world: a top-down map and/or what the camera sees at a course's start.
 
@@ -38,8 +39,19 @@ def render(
     """
     if map_png is None and view_png is None:
         raise WorldError("sim render: give --map FILE and/or --view FILE")
-    from imitgp.sim.render import render_map, render_view
+    from imitgp._files import check_output
+    from imitgp.cli._console import checked, finite_range
+    from imitgp.data.camera import MAX_SIDE, check_hfov
+    from imitgp.sim.render import check_image_path, render_map, render_view
     from imitgp.sim.world import load_world
+
+    for option, value in (("--width", width), ("--height", height)):
+        finite_range(value, option, low=1, high=MAX_SIDE, low_open=False)
+    checked(check_hfov, hfov, "--hfov")
+    for option, path in (("--map", map_png), ("--view", view_png)):
+        if path is not None:
+            check_output(path, force=force, what=option)
+            check_image_path(path)
 
     w = load_world(world)
     if map_png is not None:

@@ -13,7 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Camera"]
+__all__ = ["MAX_SIDE", "Camera", "check_hfov"]
+
+MAX_SIDE = 8192  # pixels: larger frames are a mistake here (and tens of GB per clip)
+
+
+def check_hfov(hfov_deg: float, what: str = "field of view") -> float:
+    """``hfov_deg`` if it is a horizontal field of view in (0, 180) degrees, else ValueError."""
+    if not (isinstance(hfov_deg, (int, float)) and 0.0 < hfov_deg < 180.0):
+        raise ValueError(f"{what} must be in (0, 180) degrees, got {hfov_deg}")
+    return float(hfov_deg)
 
 
 @dataclass(frozen=True)
@@ -38,9 +47,9 @@ class Camera:
     cy: float
 
     def __post_init__(self) -> None:
-        if self.width < 1 or self.height < 1:
-            raise ValueError(f"camera size must be positive, got {self.width}x{self.height}")
-        if not (self.fx > 0 and self.fy > 0):
+        if not (1 <= self.width <= MAX_SIDE and 1 <= self.height <= MAX_SIDE):
+            raise ValueError(f"camera size must be 1..{MAX_SIDE} pixels a side, got {self.width}x{self.height}")
+        if not (self.fx > 0 and self.fy > 0 and math.isfinite(self.fx) and math.isfinite(self.fy)):
             raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
 
     @classmethod
@@ -54,8 +63,7 @@ class Camera:
         hfov_deg : float
             Horizontal field of view in degrees, in (0, 180).
         """
-        if not 0.0 < hfov_deg < 180.0:
-            raise ValueError(f"horizontal field of view must be in (0, 180) degrees, got {hfov_deg}")
+        check_hfov(hfov_deg, "horizontal field of view")
         f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0)
 

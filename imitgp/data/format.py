@@ -6,14 +6,18 @@ A dataset is an MCAP file (profile ``ros2``) of the topics in
 ``imitgp/dataset`` (one)
     ``format`` = ``imitgp-dataset``, ``format_version``, ``created_by``,
     ``source`` (what it was recorded or imported from).
-``imitgp/clip`` (one per clip; the simulator writes each as soon as its clip is
-    complete, importers after the last frame — an import is written to ``.part``
-    and renamed only when whole)
+``imitgp/clip/<clip name>`` (one per clip, each under its own name; the simulator
+    writes each as soon as its clip is complete, importers after the last frame —
+    an import is written to ``.part`` and renamed only when whole)
     ``name``, ``start_ns``, ``end_ns`` (half-open ``[start, end)`` in log time),
-    ``frames`` (image messages in that range).
+    ``frames`` (image messages in that range). One name per clip, so that tools
+    which key metadata by record name (Rerun's MCAP importer) keep every
+    clip. Files written before this name all their clip records ``imitgp/clip``;
+    they are read the same way (same format version: such files also carry the
+    clip index, which is what both old and new readers open).
 ``imitgp/clip-index`` (one, written last)
     ``clips``: a JSON list of every clip's fields, so that opening a file reads one
-    record instead of one per clip. A file cut short lacks it; its ``imitgp/clip``
+    record instead of one per clip. A file cut short lacks it; its per-clip
     records are then found by the record-by-record recovery read.
 
 Files without these records (any ROS 2 MCAP bag) are read too: they hold one clip
@@ -24,13 +28,33 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["CLIP_INDEX_RECORD", "CLIP_RECORD", "DATASET_RECORD", "FORMAT_NAME", "FORMAT_VERSION", "ClipInfo"]
+__all__ = [
+    "CLIP_INDEX_RECORD",
+    "CLIP_RECORD",
+    "DATASET_RECORD",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "ClipInfo",
+    "clip_record_name",
+    "is_clip_record",
+]
 
 FORMAT_NAME = "imitgp-dataset"
 FORMAT_VERSION = 1
 DATASET_RECORD = "imitgp/dataset"
-CLIP_RECORD = "imitgp/clip"
+CLIP_RECORD = "imitgp/clip"  # the prefix of per-clip record names (alone: the older files' name)
 CLIP_INDEX_RECORD = "imitgp/clip-index"
+
+
+def clip_record_name(clip: str) -> str:
+    """The metadata record name of one clip: ``imitgp/clip/<clip>``."""
+    return f"{CLIP_RECORD}/{clip}"
+
+
+def is_clip_record(record: str) -> bool:
+    """Whether a metadata record name is a per-clip record, new (``imitgp/clip/<clip>``)
+    or old (``imitgp/clip``); the clip index is not one."""
+    return record == CLIP_RECORD or record.startswith(CLIP_RECORD + "/")
 
 
 @dataclass(frozen=True)
@@ -67,7 +91,7 @@ class ClipInfo:
 
     @classmethod
     def from_metadata(cls, data: dict[str, str]) -> ClipInfo:
-        """Parse an ``imitgp/clip`` record; ValueError when a field is missing or bad."""
+        """Parse a per-clip record (new or old name); ValueError when a field is missing or bad."""
         try:
             return cls(data["name"], int(data["start_ns"]), int(data["end_ns"]), int(data["frames"]))
         except KeyError as missing:

@@ -24,6 +24,7 @@ from bisect import bisect_left
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Self
 
 import cv2
 import numpy as np
@@ -39,11 +40,11 @@ from imitgp.data import messages as m
 from imitgp.data.camera import Camera
 from imitgp.data.format import (
     CLIP_INDEX_RECORD,
-    CLIP_RECORD,
     DATASET_RECORD,
     FORMAT_NAME,
     FORMAT_VERSION,
     ClipInfo,
+    is_clip_record,
 )
 from imitgp.data.units import m_to_cm, mps_to_cmps, rad_to_deg, radps_to_degps
 from imitgp.errors import DatasetError
@@ -185,7 +186,8 @@ def _recover(stream) -> _Recovered:
     """Read a file record by record, keeping what complete records hold."""
     found = _Recovered()
     stream.seek(0)
-    reader = StreamReader(stream, skip_magic=False, record_size_limit=1 << 31)
+    # CRCs checked here too: a damaged chunk ends the recovery, it does not give wrong pixels
+    reader = StreamReader(stream, skip_magic=False, validate_crcs=True, record_size_limit=1 << 31)
     try:
         for record in reader.records:
             if isinstance(record, Schema):
@@ -197,8 +199,10 @@ def _recover(stream) -> _Recovered:
             elif isinstance(record, Metadata):
                 found.metadata.append(record)
         found.complete = True
-    except (McapError, struct.error, ValueError, EOFError, OSError, RuntimeError, zstandard.ZstdError) as problem:
-        # A cut-short chunk: EndOfFile or, inside a partial chunk, a struct/zstd error.
+    except (McapError, CRCValidationError, struct.error, ValueError, EOFError, OSError, RuntimeError,
+            zstandard.ZstdError) as problem:
+        # A cut-short chunk: EndOfFile or, inside a partial chunk, a struct/zstd error; a
+        # damaged one: its CRC.
         found.problem = type(problem).__name__
     found.stopped_at = stream.tell()
     found.messages.sort(key=lambda msg: msg.log_time)
@@ -235,7 +239,8 @@ class Dataset:
         self._reader: SeekingReader | None = None
         self._recovered: _Recovered | None = None
         self._decoders = DecoderFactory()
-        self._camera: Camera | None | bool = False  # False: not read yet
+        self._camera: Camera | None = None
+        self._camera_known = False  # the dataset record's camera, else CameraInfo, read once
         self.warnings: list[str] = []
 
     # -- opening --------------------------------------------------------------------------
@@ -393,13 +398,18 @@ class Dataset:
         clips: list[ClipInfo] = []
         for record in self._metadata:
             if record.name == DATASET_RECORD and record.metadata.get("format") == FORMAT_NAME:
-                self.format_version = int(record.metadata.get("format_version", "0"))
+                version = record.metadata.get("format_version", "0")
+                if not version.isdigit():
+                    raise DatasetError(f"{self.path}: format version {version!r} is not a number; the file "
+                                       "was not written by imitgp, or is damaged")
+                self.format_version = int(version)
                 self.source = record.metadata.get("source", "")
                 self._camera = _camera_from_json(record.metadata.get("camera"))
+                self._camera_known = self._camera is not None
                 self.mapping = _mapping_from_json(record.metadata.get("mapping"), self._warn, self.path)
-            elif record.name in (CLIP_RECORD, CLIP_INDEX_RECORD):
+            elif is_clip_record(record.name) or record.name == CLIP_INDEX_RECORD:
                 try:
-                    if record.name == CLIP_RECORD:
+                    if is_clip_record(record.name):  # imitgp/clip/<name> (older: imitgp/clip)
                         clips.append(ClipInfo.from_metadata(record.metadata))
                     elif not self.recovered:  # recovery reads the per-clip records
                         clips.extend(ClipInfo.from_metadata(c) for c in json.loads(record.metadata["clips"]))
@@ -408,6 +418,7 @@ class Dataset:
         if self.format_version is not None and self.format_version > FORMAT_VERSION:
             self._warn(f"{self.path}: format version {self.format_version} is newer than this "
                        f"imitgp reads ({FORMAT_VERSION}); upgrade imitgp if reading fails")
+        clips = self._sound(clips)
         if self.recovered:
             clips = self._surviving(clips)
         clips.sort(key=lambda c: c.start_ns)
@@ -415,6 +426,28 @@ class Dataset:
             frames = self.topics[self.image_topic].count
             clips = [ClipInfo(_WHOLE_FILE_CLIP, self.start_ns, self.end_ns + 1, frames)]
         self._clips = {c.name: c for c in clips}
+
+    def _sound(self, clips: list[ClipInfo]) -> list[ClipInfo]:
+        """One record per clip name (the per-clip records and the index repeat each other);
+        a clip that ends before it starts or lies outside every message is skipped with a
+        warning; one name for different time ranges is refused."""
+        by_name: dict[str, ClipInfo] = {}
+        for clip in clips:
+            known = by_name.get(clip.name)
+            if known is not None and (known.start_ns, known.end_ns) != (clip.start_ns, clip.end_ns):
+                raise DatasetError(f"{self.path}: the clip name {clip.name!r} is given to more than one time "
+                                   "range; names must be unique (rewrite the clip records)")
+            by_name[clip.name] = clip
+        kept = []
+        for clip in by_name.values():
+            if clip.end_ns <= clip.start_ns:
+                self._warn(f"{self.path}: clip {clip.name!r} ends before it starts; it is skipped")
+            elif clip.end_ns <= self.start_ns or clip.start_ns > self.end_ns:
+                self._warn(f"{self.path}: clip {clip.name!r} lies outside the recording "
+                           f"({(clip.start_ns - self.start_ns) / 1e9:.2f} s from its start); it is skipped")
+            else:
+                kept.append(clip)
+        return kept
 
     def _surviving(self, clips: list[ClipInfo]) -> list[ClipInfo]:
         times = self._frame_times_recovered()
@@ -517,9 +550,13 @@ class Dataset:
             raise ValueError("give exactly one of seconds= or ranges=")
         times = self.frame_times_ns()
         if seconds is not None:
-            if not seconds > 0:
-                raise DatasetError(f"{self.path}: clip length must be positive, got {seconds} s")
-            step = int(round(seconds * 1e9))
+            if not (math.isfinite(seconds) and seconds > 0):
+                raise DatasetError(f"{self.path}: clip length must be a positive number of seconds, got {seconds}")
+            period = float(np.median(np.diff(times))) / 1e9 if len(times) > 1 else 0.0
+            if seconds < 2 * period:  # a piece must hold two frames (and a hang otherwise: 1e-9 s pieces)
+                raise DatasetError(f"{self.path}: clips of {seconds:g} s would hold less than two frames; "
+                                   f"frames come every {period:.3g} s, so use at least {2 * period:.3g} s")
+            step = round(seconds * 1e9)
             pieces = []
             for clip in self.clips:
                 first = bisect_left(times, clip.start_ns)
@@ -536,8 +573,8 @@ class Dataset:
         for k, (start_s, end_s) in enumerate(ranges):  # type: ignore[arg-type]
             if not end_s > start_s:
                 raise DatasetError(f"{self.path}: range {k} ends ({end_s} s) before it starts ({start_s} s)")
-            start = self.start_ns + int(round(start_s * 1e9))
-            end = self.start_ns + int(round(end_s * 1e9))
+            start = self.start_ns + round(start_s * 1e9)
+            end = self.start_ns + round(end_s * 1e9)
             info = self._info(f"range/{k:03d}", start, end, times)
             if info.frames == 0:
                 raise DatasetError(
@@ -568,6 +605,27 @@ class Dataset:
             channel = found.channels[msg.channel_id]
             if channel.topic in wanted:
                 yield channel.topic, msg.log_time, msg, found.schemas.get(channel.schema_id), channel
+
+    def raw_channels(self) -> list[tuple[Channel, Schema | None]]:
+        """Every channel of the file with its schema (``mcap`` records), by channel id."""
+        return [(channel, self._schemas.get(channel.schema_id)) for _, channel in sorted(self._channels.items())]
+
+    def raw_messages(self) -> Iterator[tuple[Channel, Message]]:
+        """Every message of every topic, undecoded (``mcap`` records), in log-time order.
+
+        For exports that copy messages as they are. Reads the whole file, chunk by chunk.
+
+        Raises
+        ------
+        DatasetError
+            A chunk cannot be read (the file is damaged).
+        """
+        try:
+            for _, _, message, _, channel in self._raw_messages(list(self.topics), 0, 2**63 - 1):
+                yield channel, message
+        except _DAMAGE as error:
+            raise DatasetError(f"{self.path}: the messages cannot be read, the file is damaged "
+                               f"({type(error).__name__}: {error})") from None
 
     def _decode(self, message: Message, schema: Schema | None, channel: Channel):
         decode = self._decoders.decoder_for(channel.message_encoding, schema)
@@ -601,15 +659,16 @@ class Dataset:
 
     @property
     def camera(self) -> Camera | None:
-        """Intrinsics from the first CameraInfo message (read once, lazily), or None."""
-        if self._camera is False:
-            self._camera = None
+        """The camera the dataset record keeps, else from the first CameraInfo message (read once,
+        lazily), or None."""
+        if not self._camera_known:
+            self._camera_known = True
             if self.camera_info_topic is not None:
                 for _, _, msg in self._messages([self.camera_info_topic], 0, 2**63 - 1):
                     if msg.width and msg.height and msg.k[0] > 0:
                         self._camera = Camera.from_k(msg.width, msg.height, msg.k)
                     break
-        return self._camera  # type: ignore[return-value]
+        return self._camera
 
     def clip(self, which: str | ClipInfo, *, size: tuple[int, int] | None = None) -> Clip:
         """Read one clip: its frames and the commands, poses and goals aligned to them.
@@ -744,7 +803,7 @@ class Dataset:
             self._file.close()
             self._file = None
 
-    def __enter__(self) -> Dataset:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -768,14 +827,14 @@ def _mapping_from_json(text: str | None, warn, path) -> dict | None:
     return mapping
 
 
-def _camera_from_json(text: str | None) -> Camera | bool:
-    """The camera kept in the dataset record; False (read CameraInfo) when absent or bad."""
+def _camera_from_json(text: str | None) -> Camera | None:
+    """The camera kept in the dataset record; None (then CameraInfo is read) when absent or bad."""
     if not text:
-        return False
+        return None
     try:
         return Camera.from_dict(json.loads(text))
     except (ValueError, KeyError, TypeError):
-        return False
+        return None
 
 
 def _ros2_name(name: str) -> str:

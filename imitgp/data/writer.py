@@ -8,10 +8,11 @@ handed in are SI (m, m/s, rad/s, ns) as in ROS; the writer converts nothing.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import json
 import os
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Self
 
 import cv2
 import numpy as np
@@ -23,11 +24,11 @@ from imitgp.data import messages as m
 from imitgp.data.camera import Camera
 from imitgp.data.format import (
     CLIP_INDEX_RECORD,
-    CLIP_RECORD,
     DATASET_RECORD,
     FORMAT_NAME,
     FORMAT_VERSION,
     ClipInfo,
+    clip_record_name,
 )
 
 __all__ = ["DatasetWriter"]
@@ -86,7 +87,7 @@ class DatasetWriter:
         self.image_format = image_format
         self._partial = self.path.with_name(self.path.name + ".part")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self._partial, "wb")
+        self._file = open(self._partial, "wb")  # noqa: SIM115 - open until close() or abort()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
         self._schemas: dict[str, object] = {}
         self._sequence: dict[str, int] = {}
@@ -235,7 +236,7 @@ class DatasetWriter:
             self._frame_times, start_ns
         )
         clip = ClipInfo(name, int(start_ns), int(end_ns), frames)
-        self._writer.add_metadata(CLIP_RECORD, clip.to_metadata())
+        self._writer.add_metadata(clip_record_name(name), clip.to_metadata())
         self._clips[name] = clip
         return clip
 
@@ -254,22 +255,30 @@ class DatasetWriter:
         """Write the summary and move the file into place."""
         if self._closed:
             return
-        index = [clip.to_metadata() for clip in self._clips.values()]
-        self._writer.add_metadata(CLIP_INDEX_RECORD, {"clips": json.dumps(index)})
-        self._writer.finish()
-        self._file.close()
-        os.replace(self._partial, self.path)
+        try:
+            index = [clip.to_metadata() for clip in self._clips.values()]
+            self._writer.add_metadata(CLIP_INDEX_RECORD, {"clips": json.dumps(index)})
+            self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+            os.replace(self._partial, self.path)
+        except BaseException:  # a full disk at the very end: nothing half written stays
+            self.abort()
+            raise
         self._closed = True
 
     def abort(self) -> None:
-        """Drop what was written (after an import error): no partial file stays behind."""
+        """Drop what was written (after an import error, a full disk, an interrupt): no
+        partial file stays behind, whatever closing the file says."""
         if self._closed and not self._partial.exists():
             return
-        self._file.close()
+        with contextlib.suppress(OSError):  # closing flushes, and a full disk refuses that too
+            self._file.close()
         self._partial.unlink(missing_ok=True)
         self._closed = True
 
-    def __enter__(self) -> DatasetWriter:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

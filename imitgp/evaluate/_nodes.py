@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from imitgp.program.types import Kind
-from imitgp.vision.registry import FrameContext, Primitive
+from imitgp.kinds import Kind
+from imitgp.registry import FrameContext, Primitive
 
 __all__ = ["apply_clip", "apply_step", "as_series"]
 

@@ -41,9 +41,10 @@ from typing import Any
 import numpy as np
 
 from imitgp.evaluate._nodes import apply_clip
-from imitgp.program.tree import GOAL_MAX_YAW, Node, Program, filtered_image_node, walk
-from imitgp.program.types import Kind
-from imitgp.vision.registry import FrameContext, Linear
+from imitgp.program.structures import GOAL_MAX_YAW
+from imitgp.program.tree import Node, Program, filtered_image_node, walk
+from imitgp.kinds import Kind
+from imitgp.registry import FrameContext, Linear
 
 __all__ = ["BatchedResult", "SubtreeCache", "compose", "goal_command", "run_batched", "run_programs"]
 
@@ -284,8 +285,9 @@ class _ClipEvaluator:
 
 def _memo_keys(program: Program) -> set[tuple[str, str]]:
     """The memo keys a program's run uses (features of its linear nodes included)."""
-    filtered = filtered_image_node(program.trees["detection"]).hash if program.structure == "restricted" and \
-        filtered_image_node(program.trees["detection"]) is not None else ""
+    switch = program.shape.switch
+    source = filtered_image_node(program.trees[switch]) if switch else None
+    filtered = source.hash if source is not None else ""
     keys: set[tuple[str, str]] = set()
     for _, current in program.nodes():
         context = filtered if current.reads_filtered else ""
@@ -352,9 +354,10 @@ def _run(program: Program, ctx: FrameContext, evaluator: _ClipEvaluator, keep: b
     count = evaluator.count
     uses_command = goal = None
     try:
-        if program.structure == "restricted":
-            detection = program.trees["detection"]
-            uses_command = np.asarray(evaluator.run(detection, "detection"), bool)
+        switch = program.shape.switch
+        if switch:
+            detection = program.trees[switch]
+            uses_command = np.asarray(evaluator.run(detection, switch), bool)
             source = filtered_image_node(detection)
             if source is not None:  # computed unless the detection's scalar came from the cache
                 evaluator.filtered_key = source.hash

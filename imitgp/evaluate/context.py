@@ -24,7 +24,7 @@ import numpy as np
 
 from imitgp.data.reader import Clip
 from imitgp.errors import EvaluationError
-from imitgp.vision.registry import FrameContext
+from imitgp.registry import FrameContext
 from imitgp.vision.rotation import clip_yaw
 
 __all__ = ["ROTATION_SOURCES", "clip_context", "rotation_source", "rotations"]

@@ -37,14 +37,16 @@ KINDS: dict[str, str] = {
 
 @dataclass(frozen=True)
 class Key:
-    """A recipe key: its type (a type, or ``("list", type)``), default, meaning, allowed values and
-    minimum. Evaluations declare their recipe table with these (:attr:`EvaluationSpec.TABLE`)."""
+    """A recipe key: its type (a type, or ``("list", type)``), default, meaning, allowed values,
+    minimum and maximum. Evaluations declare their recipe table with these
+    (:attr:`EvaluationSpec.TABLE`)."""
 
     kind: Any
     default: Any
     doc: str
     choices: tuple = ()
     minimum: float | None = None
+    maximum: float | None = None
 
 
 def list_of(kind: type) -> tuple:

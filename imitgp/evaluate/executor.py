@@ -411,7 +411,10 @@ class RayExecutor(Executor):
         except ImportError:
             raise RecipeError("[executor] kind = \"ray\" needs Ray: pip install 'imitgp[ray]'") from None
         self._ray = ray
-        if not ray.is_initialized():
+        # Ray started here is shut down in close(): left connected, a later `ray stop` (or
+        # the cluster going away) makes Ray end this whole process a minute later.
+        self._started_ray = not ray.is_initialized()
+        if self._started_ray:
             try:
                 if address:
                     ray.init(address=address, include_dashboard=False, log_to_driver=False)
@@ -482,6 +485,9 @@ class RayExecutor(Executor):
     def close(self) -> None:
         for actor in self._actors:
             self._ray.kill(actor)
+        self._actors = []
+        if self._started_ray and self._ray.is_initialized():
+            self._ray.shutdown()
 
 
 def make_executor(kind: str, specs: Mapping[str, EvaluationSpec], *, workers: int = 0, address: str | None = None,

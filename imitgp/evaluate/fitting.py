@@ -8,7 +8,7 @@ that barely steer. Two classic remedies, each a recipe option (``[learning]``):
 **Coefficient fitting** (``coefficients``; local optimisation, Lamarckian). A
 command output of the command tree (``directMove``'s forward or yaw input) is a
 sum of *terms*: nodes linear in their coefficients
-(:class:`~imitgp.vision.registry.Linear`, the window integral) reached from the
+(:class:`~imitgp.registry.Linear`, the window integral) reached from the
 output through ``add``, ``subtract`` and ``temporalRegularize`` only, plus a
 *rest* that does not depend on those coefficients. The coefficients of all terms
 of an output are fitted jointly by ridge regression (standardised features; the

@@ -30,6 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from imitgp.data.camera import MAX_SIDE
 from imitgp.data.format import ClipInfo
 from imitgp.data.reader import Clip, Dataset
 from imitgp.errors import DatasetError, ImitgpError, RecipeError
@@ -51,7 +52,7 @@ TABLE: dict[str, Key] = {
     "path": Key(str, "", "The dataset file (.mcap), relative to the recipe."),
     "clips": Key(list_of(str), [], "Stored clips to use, by name or glob (empty: all)."),
     "clip_seconds": Key(float, 0.0, "Cut the chosen clips into pieces of this length, s (0: as stored).",
-                        minimum=0.0),
+                        minimum=0.0, maximum=86400.0),
     "test_clips": Key(list_of(str), [], "Clips (or pieces) kept for the final test, scored once at the "
                                         "end: names, globs (seg-002/*) or time ranges \"START:END\" in s."),
     "validation": Key(float, 0.0, "Fraction of the remaining clips held out for validation (evenly "
@@ -115,8 +116,8 @@ class ImitationSpec(EvaluationSpec):
         dataset = recipe.resolve(values["path"])
         if not dataset.is_file():
             raise RecipeError(f"{where} path: {dataset} does not exist")
-        if values["size"] and len(values["size"]) != 2:
-            raise RecipeError(f"{where} size must be [width, height], got {values['size']}")
+        if values["size"] and (len(values["size"]) != 2 or not all(1 <= v <= MAX_SIDE for v in values["size"])):
+            raise RecipeError(f"{where} size must be [width, height] of 1..{MAX_SIDE} pixels, got {values['size']}")
         if not 0.0 <= values["validation"] < 1.0:
             raise RecipeError(f"{where} validation must be a fraction in [0, 1), got {values['validation']}")
         if values["validation"] and values["validation_clips"]:

@@ -28,8 +28,8 @@ from imitgp.data.camera import Camera
 from imitgp.evaluate._nodes import apply_step
 from imitgp.evaluate.batched import compose, goal_command
 from imitgp.program.tree import Node, Program, filtered_image_node, walk
-from imitgp.program.types import Kind
-from imitgp.vision.registry import FrameContext
+from imitgp.kinds import Kind
+from imitgp.registry import FrameContext
 from imitgp.vision.rotation import estimate_yaw
 
 __all__ = ["Controller"]
@@ -124,9 +124,10 @@ class Controller:
         self.outputs = {}
         program = self.program
         obstacle = None
-        if program.structure == "restricted":
-            detection = program.trees["detection"]
-            obstacle = bool(self._eval(detection, ctx, memo, "detection"))
+        switch = program.shape.switch
+        if switch:
+            detection = program.trees[switch]
+            obstacle = bool(self._eval(detection, ctx, memo, switch))
             source = filtered_image_node(detection)
             if source is not None:
                 ctx = FrameContext(ctx.image, ctx.dt, ctx.rotation, ctx.target_distance,

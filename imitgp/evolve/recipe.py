@@ -22,6 +22,8 @@ from typing import Any
 
 from imitgp.errors import RecipeError
 from imitgp.evaluate.evaluation import KINDS, Key, list_of, spec_class
+from imitgp.program import shipped
+from imitgp.program.structures import STRUCTURES
 
 __all__ = ["SCHEMA", "Recipe", "load_recipe", "parse_override", "schema_markdown", "to_toml"]
 
@@ -38,18 +40,22 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "description": Key(_STR, "", "What the experiment is for."),
     },
     "structure": {
-        "kind": Key(_STR, "command", "Controller structure.", choices=("command", "free", "restricted")),
-        "grammar": Key(_STR, "", "Grammar of the command tree (file, relative to the recipe; default "
+        "kind": Key(_STR, "command", "Controller structure.", choices=tuple(STRUCTURES)),
+        "grammar": Key(_STR, "", "Grammar of the command tree: a file, relative to the recipe, or a shipped "
+                                 "name (command, free, restricted-command, command-morphology; default: "
                                  "by structure)."),
-        "detection_grammar": Key(_STR, "", "Grammar of the detection tree (restricted only)."),
-        "max_depth": Key(_INT, 8, "Depth bound of every tree (primitive nodes).", minimum=2),
-        "max_size": Key(_INT, 40, "Size bound of every tree (nodes).", minimum=2),
-        "seeds": Key(_list(str), [], "Program files injected into the first population."),
+        "detection_grammar": Key(_STR, "", "Grammar of the detection tree (restricted only; default "
+                                           "restricted-detection)."),
+        "max_depth": Key(_INT, 8, "Depth bound of every tree (primitive nodes).", minimum=2, maximum=64),
+        "max_size": Key(_INT, 40, "Size bound of every tree (nodes).", minimum=2, maximum=10000),
+        "seeds": Key(_list(str), [], "Programs injected into the first population: files, relative to the "
+                                     "recipe, or shipped names (reference-flow-balance, "
+                                     "reference-flow-balance-free)."),
     },
     "evolution": {
-        "islands": Key(_INT, 4, "Number of islands (ring).", minimum=1),
-        "population": Key(_INT, 100, "Individuals per island.", minimum=4),
-        "generations": Key(_INT, 100, "Generations (when [[phases]] give none).", minimum=0),
+        "islands": Key(_INT, 4, "Number of islands (ring).", minimum=1, maximum=1000),
+        "population": Key(_INT, 100, "Individuals per island.", minimum=4, maximum=100000),
+        "generations": Key(_INT, 100, "Generations (when [[phases]] give none).", minimum=0, maximum=1000000),
         "crossover": Key(_FLOAT, 0.8, "Crossover rate.", minimum=0.0),
         "mutation": Key(_FLOAT, 0.01, "Mutation probability per non-terminal node.", minimum=0.0),
         "parameter_mutation": Key(_FLOAT, 0.0, "Beyond the paper: probability per node of a small step "
@@ -62,7 +68,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "bounds 3..max_depth, full and grow alternately).", choices=("grow", "ramped")),
         "migration_interval": Key(_INT, 10, "Generations between migrations.", minimum=1),
         "migrants": Key(_INT, 5, "Migrants sent to the next island.", minimum=0),
-        "seed": Key(_INT, 1, "Random seed: the same recipe and seed give the same run."),
+        "seed": Key(_INT, 1, "Random seed: the same recipe and seed give the same run.", minimum=0,
+                    maximum=2**63 - 1),
     },
     "learning": {
         "coefficients": Key(_BOOL, True, "Fit the coefficients of the window integrals an output sums "
@@ -110,7 +117,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
 PHASE_KEYS: dict[str, Key] = {
     "evaluation": Key(_STR, "imitation", "Evaluation of the phase: imitation (of the [dataset]) or goal "
                                          "(reaching vs contact in the [goal] world).", choices=tuple(KINDS)),
-    "generations": Key(_INT, 0, "Generations of the phase.", minimum=0),
+    "generations": Key(_INT, 0, "Generations of the phase.", minimum=0, maximum=1000000),
 }
 """Every ``[[phases]]`` table; it may also set any key of its evaluation's table
 (``[dataset]`` for imitation, ``[goal]`` for goal reaching), for that phase only."""
@@ -140,10 +147,14 @@ def _check_value(where: str, key: str, spec: Key, value: Any) -> Any:
     if not _is(kind, value):
         raise RecipeError(f"{where} {key} must be {_type_name(kind)}, got {value!r}")
     value = float(value) if kind is float else value
+    if kind is float and not math.isfinite(value):
+        raise RecipeError(f"{where} {key} must be a finite number, got {value!r}")
     if spec.choices and value not in spec.choices:
         raise RecipeError(f"{where} {key} must be one of {', '.join(spec.choices)}, got {value!r}")
     if spec.minimum is not None and value < spec.minimum:
         raise RecipeError(f"{where} {key} must be at least {spec.minimum:g}, got {value!r}")
+    if spec.maximum is not None and value > spec.maximum:
+        raise RecipeError(f"{where} {key} must be at most {spec.maximum:g}, got {value!r}")
     return value
 
 
@@ -197,6 +208,12 @@ class Recipe:
         """A path of the recipe, relative to the recipe file."""
         path = Path(relative).expanduser()
         return path if path.is_absolute() else (self.path.parent / path).resolve()
+
+    def resolve_file(self, value: str) -> str:
+        """A grammar or program of the recipe: a file relative to the recipe, else a shipped
+        name (``command``, ``reference-flow-balance``) kept as it is."""
+        path = self.resolve(value)
+        return value if shipped.is_name(value) and not path.exists() else str(path)
 
     @property
     def total_generations(self) -> int:
@@ -294,7 +311,29 @@ def _phases(raw: Any, where: str, generations: int) -> list[dict]:
     return phases
 
 
+def _exists(recipe: Recipe, value: str, find_shipped) -> bool:
+    """A file relative to the recipe, or a shipped name."""
+    return recipe.resolve(value).is_file() or (shipped.is_name(value) and find_shipped(value) is not None)
+
+
+def _check_together(recipe: Recipe, where: str) -> None:
+    """Keys that are fine alone but not together, and names that become paths."""
+    name = recipe.name
+    if not name or name in (".", "..") or any(c in name for c in "/\\:") or name != name.strip():
+        raise RecipeError(f"{where} name {name!r} must be a plain name (it names the folder runs/<name>): "
+                          "no slashes, no '..'")
+    ev = recipe.evolution
+    if ev.islands > 1 and ev.migrants >= ev.population:
+        raise RecipeError(f"{where} [evolution] migrants ({ev.migrants}) must be fewer than population "
+                          f"({ev.population}): migrants replace the worst of each island")
+    evaluations = ev.islands * ev.population
+    if evaluations > 1_000_000:
+        raise RecipeError(f"{where} [evolution] islands x population = {evaluations:,} programs per generation; "
+                          "at most 1,000,000")
+
+
 def _check_files(recipe: Recipe, where: str) -> None:
+    _check_together(recipe, where)
     for index, phase in enumerate(recipe.phases):
         spec = spec_class(phase.evaluation)
         here = f"{where} [{spec.table}]" if len(recipe.phases) == 1 else \
@@ -306,11 +345,13 @@ def _check_files(recipe: Recipe, where: str) -> None:
             raise RecipeError(f"{where} [limits] {key} must be [lo, hi] with lo < hi, got {pair}")
     for key in ("grammar", "detection_grammar"):
         value = getattr(recipe.structure, key)
-        if value and not recipe.resolve(value).is_file():
-            raise RecipeError(f"{where} [structure] {key}: {recipe.resolve(value)} does not exist")
+        if value and not _exists(recipe, value, shipped.grammar):
+            raise RecipeError(f"{where} [structure] {key}: {recipe.resolve(value)} does not exist (shipped "
+                              f"grammars: {', '.join(shipped.grammars())})")
     for seed in recipe.structure.seeds:
-        if not recipe.resolve(seed).is_file():
-            raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist")
+        if not _exists(recipe, seed, shipped.controller):
+            raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist (shipped "
+                              f"controllers: {', '.join(shipped.controllers())})")
     final = spec_class(recipe.phases[-1].evaluation)
     if recipe.objectives.select not in ("", "sum", *final.objectives):
         raise RecipeError(f"{where} [objectives] select {recipe.objectives.select!r} is not an objective of the "

@@ -36,22 +36,19 @@ from pathlib import Path
 import numpy as np
 
 from imitgp import __version__
-from imitgp.errors import ImitgpError, ProgramError, RecipeError, RunInterrupted
+from imitgp.errors import ImitgpError, ProgramError, RecipeError, RunError, RunInterrupted
 from imitgp.evaluate.evaluation import EvaluationSpec, Score, spec_class
 from imitgp.evaluate.executor import make_executor
 from imitgp.evolve import engine, rundir
 from imitgp.evolve.recipe import Recipe, load_recipe, to_toml
-from imitgp.program.grammar import GRAMMAR_DIR, Grammar, load_grammar
+from imitgp.program.grammar import Grammar, load_grammar
 from imitgp.program.operators import Limits, annotate_program
-from imitgp.program.tree import STRUCTURES, Program
+from imitgp.program.structures import get_structure
+from imitgp.program.tree import Program
+from imitgp.registry import get, known
 
 __all__ = ["GenerationReport", "PhasePlan", "Plan", "RunInterrupted", "evolve", "load_front", "prepare"]
 
-DEFAULT_GRAMMARS = {
-    "command": {"command": "command"},
-    "free": {"command": "free"},
-    "restricted": {"command": "restricted-command", "detection": "restricted-detection"},
-}
 load_front = rundir.load_front
 
 
@@ -126,23 +123,23 @@ class Plan:
 
 
 def _grammars(recipe: Recipe) -> dict[str, Grammar]:
-    kind = recipe.structure.kind
-    names = dict(DEFAULT_GRAMMARS[kind])
+    shape = get_structure(recipe.structure.kind)
+    names = dict(shape.grammars)
     if recipe.structure.grammar:
-        names["command"] = str(recipe.resolve(recipe.structure.grammar))
+        names["command"] = recipe.resolve_file(recipe.structure.grammar)
     if recipe.structure.detection_grammar:
-        names["detection"] = str(recipe.resolve(recipe.structure.detection_grammar))
-    grammars = {tree: load_grammar(name if Path(name).suffix else GRAMMAR_DIR / f"{name}.toml")
-                for tree, name in names.items()}
+        names["detection"] = recipe.resolve_file(recipe.structure.detection_grammar)
+    grammars = {tree: load_grammar(name) for tree, name in names.items()}
     where = f"recipe {recipe.path.name}: [structure]"
     for tree, grammar in grammars.items():
         grammar.check_depth(recipe.structure.max_depth)
-        root = STRUCTURES[kind][tree]
+        root = shape.trees[tree]
         if grammar.kind_of(grammar.start) is not root:
             raise RecipeError(f"{where} the {tree} tree gives {root.value}, but grammar {grammar.name} "
                               f"derives {grammar.kind_of(grammar.start).value}")
-        if "previouslyFilteredImage" in grammar.uses() and not (kind == "restricted" and tree == "command"):
-            raise RecipeError(f"{where} grammar {grammar.name} uses previouslyFilteredImage, which only the "
+        reading = sorted(name for name in grammar.uses() if known(name) and get(name).reads_filtered)
+        if reading and not shape.may_read_filtered(tree):
+            raise RecipeError(f"{where} grammar {grammar.name} uses {reading[0]}, which only the "
                               "command tree of the restricted structure can read")
     return grammars
 
@@ -187,7 +184,7 @@ def prepare(recipe: Recipe) -> Plan:
     where = f"recipe {recipe.path.name}: [structure] seeds:"
     for seed_file in recipe.structure.seeds:
         try:
-            seed = Program.load(recipe.resolve(seed_file))
+            seed = Program.load(recipe.resolve_file(seed_file))
             if seed.structure != recipe.structure.kind:
                 raise RecipeError(f"{where} {seed_file} is a {seed.structure} program, the recipe evolves "
                                   f"{recipe.structure.kind}")
@@ -231,8 +228,8 @@ def _resolved_data(recipe: Recipe) -> dict:
             phase["path"] = str(recipe.resolve(phase["path"]))
     for key in ("grammar", "detection_grammar"):
         if data["structure"][key]:
-            data["structure"][key] = str(recipe.resolve(data["structure"][key]))
-    data["structure"]["seeds"] = [str(recipe.resolve(s)) for s in data["structure"]["seeds"]]
+            data["structure"][key] = recipe.resolve_file(data["structure"][key])
+    data["structure"]["seeds"] = [recipe.resolve_file(s) for s in data["structure"]["seeds"]]
     return data
 
 
@@ -264,8 +261,10 @@ def _checkpoint_data(state: engine.EvolutionState, validation: dict) -> dict:
             "best_validation": state.best_validation, "stale": state.stale}
 
 
-def _restore(path: Path) -> tuple[engine.EvolutionState, dict]:
+def _restore(path: Path, plan: Plan | None = None) -> tuple[engine.EvolutionState, dict]:
     data = rundir.read_checkpoint(path)
+    if plan is not None:
+        _check_checkpoint(path, data, plan)
     try:
         islands = [engine.Island([Program.from_json(p) for p in i["programs"]],
                                  np.asarray(i["objectives"], np.float64)) for i in data["islands"]]
@@ -274,7 +273,26 @@ def _restore(path: Path) -> tuple[engine.EvolutionState, dict]:
                                       int(data["evaluations"]))
         return state, data["validation"]
     except (ValueError, KeyError, TypeError, AttributeError, ImitgpError) as error:
-        raise RecipeError(f"{path}: the checkpoint is damaged ({error})") from None
+        raise RunError(f"{path}: the checkpoint is damaged ({error})") from None
+
+
+def _check_checkpoint(path: Path, data: dict, plan: Plan) -> None:
+    """The checkpoint fits the recipe: its generation, islands and objectives."""
+    total, config = plan.recipe.total_generations, plan.config
+    generation = data.get("generation")
+    if not isinstance(generation, int) or not 0 <= generation <= total:
+        raise RunError(f"{path}: the checkpoint is at generation {generation!r}, not one of this run's 0..{total}")
+    islands = data.get("islands")
+    if not isinstance(islands, list) or len(islands) != config.islands:
+        raise RunError(f"{path}: the checkpoint holds {len(islands) if isinstance(islands, list) else 'no'} "
+                       f"islands, the recipe {config.islands}")
+    for k, island in enumerate(islands):
+        objectives = island.get("objectives") if isinstance(island, dict) else None
+        values = np.asarray(objectives, dtype=object) if isinstance(objectives, list) else np.empty(0)
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values.ravel())
+        if values.ndim != 2 or len(values) != config.population or not numeric:
+            raise RunError(f"{path}: the checkpoint's island {k} is damaged (its objectives are not "
+                           f"{config.population} rows of numbers)")
 
 
 # -- evaluation ---------------------------------------------------------------------------------
@@ -380,7 +398,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
 
     Raises
     ------
-    RecipeError, DatasetError, GrammarError, WorldError
+    RecipeError, RunError, DatasetError, GrammarError, WorldError
         For a bad recipe or its files (before anything runs).
     RunInterrupted
         On Ctrl-C, after the checkpoint of the last complete generation.
@@ -396,11 +414,11 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     if resume is not None:
         run_dir = Path(resume)
         _check_resume(run_dir, recipe, datasets)
-        state, validation_scores = _restore(run_dir / "checkpoint.json")
+        state, validation_scores = _restore(run_dir / "checkpoint.json", plan)
     else:
         run_dir = Path(out) if out is not None else default_run_dir(recipe)
         if run_dir.exists() and any(run_dir.iterdir()):
-            raise RecipeError(f"{run_dir}: exists and is not empty; choose another --out, or --resume it")
+            raise RunError(f"{run_dir}: exists and is not empty; choose another --out, or --resume it")
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "recipe.toml").write_text(to_toml(_resolved_data(recipe)))
         state, validation_scores = None, {}
@@ -453,24 +471,24 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
 def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> None:
     stored = run_dir / "recipe.toml"
     if not stored.is_file():
-        raise RecipeError(f"{run_dir}: not a run directory (no recipe.toml)")
+        raise RunError(f"{run_dir}: not a run directory (no recipe.toml)")
     try:
         before = tomllib.loads(stored.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise RecipeError(f"{stored}: unreadable ({error})") from None
+        raise RunError(f"{stored}: unreadable ({error})") from None
     current = json.loads(json.dumps(_resolved_data(recipe)))
     for data in (before, current):  # where evaluations run does not change the run
         data.pop("executor", None)
         data.get("output", {}).pop("dir", None)
     if before != current:
-        raise RecipeError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
+        raise RunError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
                           "resume with the same ones (and the same --seed and --set)")
     previous = run_dir / "run.json"
     if previous.is_file():
         recorded = rundir.read_json(previous).get("datasets") or {}
         for path, fingerprint in datasets.items():
             if recorded.get(path) not in (None, fingerprint):
-                raise RecipeError(f"{run_dir}: the dataset {path} changed since the run started; "
+                raise RunError(f"{run_dir}: the dataset {path} changed since the run started; "
                                   "its objectives would not compare")
 
 
@@ -682,7 +700,7 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     plan, phase = ctx.plan, ctx.plan.phases[state.phase]
     front = engine.front_of(state)
     if not front:
-        raise RecipeError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
+        raise RunError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
     best, values = _select(front, _criterion(plan, phase))
     # its details (per-frame RMSEs, courses reached) and per clip or course, on the training set again
     (again,) = ctx.executor.evaluate([best], phase.key("train"), fit=True)

@@ -38,6 +38,7 @@ on its first island only. The all-island front is exact up to that crowding limi
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import tomllib
@@ -48,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from imitgp._files import atomic_write_text, atomic_write_with
-from imitgp.errors import ProgramError, RecipeError
+from imitgp.errors import ProgramError, RunError
 from imitgp.evolve.nsga2 import non_dominated_sort
 from imitgp.program.tree import Program
 
@@ -89,13 +90,13 @@ def write_json(path: Path, data: Any) -> None:
 
 
 def read_json(path: Path) -> dict:
-    """A JSON object; RecipeError naming the file when it is unreadable."""
+    """A JSON object; RunError naming the file when it is unreadable."""
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise RecipeError(f"{path}: unreadable ({error})") from None
+        raise RunError(f"{path}: unreadable ({error})") from None
     if not isinstance(data, dict):
-        raise RecipeError(f"{path}: a JSON object is expected")
+        raise RunError(f"{path}: a JSON object is expected")
     return data
 
 
@@ -120,10 +121,10 @@ class History:
         try:
             table = pq.read_table(self.path).to_pydict()
         except Exception as error:  # noqa: BLE001 - pyarrow raises many kinds
-            raise RecipeError(f"{self.path}: not a readable history ({type(error).__name__}: {error})") from None
+            raise RunError(f"{self.path}: not a readable history ({type(error).__name__}: {error})") from None
         missing = [c for c in self.columns if c not in table]
         if missing:
-            raise RecipeError(f"{self.path}: not this run's history (no column {missing[0]!r})")
+            raise RunError(f"{self.path}: not this run's history (no column {missing[0]!r})")
         keep = [i for i, g in enumerate(table["generation"]) if g <= up_to_generation]
         self.rows = {c: [table[c][i] for i in keep] for c in self.columns}
 
@@ -178,22 +179,34 @@ class BestLog:
         atomic_write_text(self.path, "\n".join(self.lines) + ("\n" if self.lines else ""))
 
 
+def _digest(data: dict) -> str:
+    """A fingerprint of the engine's state: a resume refuses a checkpoint edited or damaged since."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+
 def write_checkpoint(path: Path, data: dict) -> None:
-    """``checkpoint.json`` (``data``: the engine's state as JSON, see :func:`read_checkpoint`)."""
-    write_json(path, {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, **data})
+    """``checkpoint.json`` (``data``: the engine's state as JSON, see :func:`read_checkpoint`),
+    with the digest of its content."""
+    write_json(path, {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+                      "digest": _digest(data), **data})
 
 
 def read_checkpoint(path: Path) -> dict:
-    """The checkpoint's data (RecipeError when absent, foreign or damaged)."""
+    """The checkpoint's data (RunError when absent, foreign, damaged or edited)."""
     if not path.is_file():
-        raise RecipeError(f"{path.parent}: no checkpoint.json to resume from")
+        raise RunError(f"{path.parent}: no checkpoint.json to resume from")
     data = read_json(path)
     if data.get("format") != CHECKPOINT_FORMAT:
-        raise RecipeError(f"{path}: not an imitgp checkpoint")
+        raise RunError(f"{path}: not an imitgp checkpoint")
     if data.get("format_version") != CHECKPOINT_VERSION:
-        raise RecipeError(f"{path}: checkpoint format {data.get('format_version')!r} is not this imitgp's "
+        raise RunError(f"{path}: checkpoint format {data.get('format_version')!r} is not this imitgp's "
                           f"({CHECKPOINT_VERSION}); start the run again")
-    return data
+    state = {k: v for k, v in data.items() if k not in ("format", "format_version", "digest")}
+    if "digest" in data and data["digest"] != _digest(state):
+        raise RunError(f"{path}: the checkpoint was changed or damaged since it was written (its digest "
+                       "does not match); resume from a copy made by imitgp, or start the run again")
+    return state
 
 
 def write_front(path: Path, generation: int, phase: int, records: list[dict]) -> None:
@@ -204,7 +217,7 @@ def load_front(run_dir: str | Path) -> list[Program]:
     """The programs of a run's ``front.json``."""
     path = Path(run_dir) / "front.json"
     if not path.is_file():
-        raise RecipeError(f"{run_dir}: no front.json (not a run directory, or the run has not started)")
+        raise RunError(f"{run_dir}: no front.json (not a run directory, or the run has not started)")
     return [Program.from_json(p, f"{path}: program {i}") for i, p in enumerate(read_json(path)["programs"])]
 
 
@@ -461,7 +474,7 @@ def _default_select(info: PhaseInfo) -> str:
 
     try:
         return spec_class(info.evaluation).select or info.objectives[-1]
-    except RecipeError:
+    except RunError:
         return info.objectives[-1]
 
 
@@ -488,10 +501,10 @@ def read_history(path: Path) -> dict[str, np.ndarray]:
     try:
         table = pq.read_table(path).to_pydict()
     except Exception as error:  # noqa: BLE001 - pyarrow raises many kinds
-        raise RecipeError(f"{path}: not a readable history ({type(error).__name__}: {error})") from None
+        raise RunError(f"{path}: not a readable history ({type(error).__name__}: {error})") from None
     missing = [c for c in (*BASE_COLUMNS[:5], *TAIL_COLUMNS) if c not in table]
     if missing:
-        raise RecipeError(f"{path}: not a run history (no column {missing[0]!r})")
+        raise RunError(f"{path}: not a run history (no column {missing[0]!r})")
     out: dict[str, np.ndarray] = {}
     for column, values in table.items():
         if column in _TEXT:
@@ -501,7 +514,7 @@ def read_history(path: Path) -> dict[str, np.ndarray]:
         dtype = np.int64 if column in _INTEGER else np.float64
         out[column] = np.asarray(numbers, dtype=np.float64).astype(dtype) if numbers else np.zeros(0, dtype)
     if not len(out["generation"]) or not (out["set"] != VALIDATION).any():
-        raise RecipeError(f"{path}: no evaluated individual yet (the run has not finished a generation)")
+        raise RunError(f"{path}: no evaluated individual yet (the run has not finished a generation)")
     return out
 
 
@@ -549,17 +562,17 @@ def load_run(run_dir: str | Path) -> RunRecord:
 
     Raises
     ------
-    RecipeError
+    RunError
         Not a run directory, or its history or JSON files are unreadable.
     ProgramError
         ``best.json`` is there but malformed.
     """
     path = Path(run_dir)
     if not path.is_dir():
-        raise RecipeError(f"{path}: no such run directory")
+        raise RunError(f"{path}: no such run directory")
     history_path = path / "history.parquet"
     if not history_path.is_file():
-        raise RecipeError(f"{path}: not a run directory (no history.parquet); give the --out "
+        raise RunError(f"{path}: not a run directory (no history.parquet); give the --out "
                           "directory of imitgp evolve")
     info = read_json(path / "run.json") if (path / "run.json").is_file() else {}
     recipe: dict = {}
@@ -567,7 +580,7 @@ def load_run(run_dir: str | Path) -> RunRecord:
         try:
             recipe = tomllib.loads((path / "recipe.toml").read_text())
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-            raise RecipeError(f"{path / 'recipe.toml'}: unreadable ({error})") from None
+            raise RunError(f"{path / 'recipe.toml'}: unreadable ({error})") from None
     best = Program.load(path / "best.json") if (path / "best.json").is_file() else None
     history = read_history(history_path)
     size_objective = bool(recipe.get("objectives", {}).get("size", False))

@@ -1,6 +1,7 @@
 """Grammars as data files: non-terminals, rules with probabilities (Table 2), checks.
 
-A grammar file (TOML, ``recipes/grammars/*.toml``) lists, per non-terminal, its
+A grammar file (TOML; the shipped ones are ``imitgp/program/grammars/*.toml``, named
+``command``, ``free``... in recipes, see :mod:`imitgp.program.shipped`) lists, per non-terminal, its
 rules and their selection probabilities. A rule is one of:
 
 ``videoImage``
@@ -31,12 +32,12 @@ from functools import cached_property
 from pathlib import Path
 
 from imitgp.errors import GrammarError
-from imitgp.program.types import Kind
-from imitgp.vision.registry import Primitive, get
+from imitgp.kinds import Kind
+from imitgp.program import shipped
+from imitgp.registry import Primitive, get
 
-__all__ = ["GRAMMAR_DIR", "KIND_OF_SYMBOL", "Grammar", "Rule", "load_grammar"]
+__all__ = ["KIND_OF_SYMBOL", "Grammar", "Rule", "load_grammar"]
 
-GRAMMAR_DIR = Path(__file__).resolve().parents[2] / "recipes" / "grammars"
 _TOLERANCE = 1e-6
 _RULE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\((.*)\))?\s*$")
 
@@ -291,29 +292,36 @@ def load_grammar(path_or_name: str | os.PathLike) -> Grammar:
         With the file, line and rule of the first problem.
     """
     path = Path(path_or_name)
-    if not path.suffix and not path.exists():
-        path = GRAMMAR_DIR / f"{path_or_name}.toml"
-    if not path.is_file():
-        shipped = ", ".join(sorted(p.stem for p in GRAMMAR_DIR.glob("*.toml")))
-        raise GrammarError(f"{path_or_name}: no such grammar file (shipped grammars: {shipped})")
-    text = path.read_text()
+    resource = shipped.grammar(str(path_or_name)) if shipped.is_name(path_or_name) and not path.exists() else None
+    if resource is not None:
+        text, where = resource.read_text(encoding="utf-8"), f"{path_or_name}.toml (shipped)"
+        path = Path(f"{path_or_name}.toml")
+    elif path.is_file():
+        try:
+            text, where = path.read_text(encoding="utf-8"), str(path)
+        except UnicodeDecodeError:
+            raise GrammarError(f"{path}: not a text file (UTF-8 expected)") from None
+        except OSError as error:
+            raise GrammarError(f"{path}: cannot read ({error.strerror})") from None
+    else:
+        raise GrammarError(f"{path_or_name}: no such grammar file (shipped grammars: {', '.join(shipped.grammars())})")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise GrammarError(f"{path}: not valid TOML ({error})") from None
+        raise GrammarError(f"{where}: not valid TOML ({error})") from None
     unknown = set(data) - {"name", "description", "start", "extensions", "rules"}
     if unknown:
-        raise GrammarError(f"{path}: unknown key {sorted(unknown)[0]!r} (keys: name, description, start, "
+        raise GrammarError(f"{where}: unknown key {sorted(unknown)[0]!r} (keys: name, description, start, "
                            "extensions, rules)")
     rules_data = data.get("rules")
     if not isinstance(rules_data, dict) or not rules_data:
-        raise GrammarError(f"{path}: needs a [rules] table")
+        raise GrammarError(f"{where}: needs a [rules] table")
     heads = set(rules_data)  # names that are non-terminals (classes or chains); the rest primitives
     rules: dict[str, list[Rule]] = {}
     for head, entries in rules_data.items():
         if not isinstance(entries, list):
-            raise GrammarError(f"{path}:{_line_of(text, head, None)}: {head} must be a list of rules")
-        rules[head] = [_parse_rule(head, e, text, str(path), heads) for e in entries]
+            raise GrammarError(f"{where}:{_line_of(text, head, None)}: {head} must be a list of rules")
+        rules[head] = [_parse_rule(head, e, text, where, heads) for e in entries]
     start = data.get("start", "START")
-    return Grammar(str(data.get("name", path.stem)), start, rules, source=str(path),
+    return Grammar(str(data.get("name", path.stem)), start, rules, source=where,
                    description=str(data.get("description", "")), extensions=bool(data.get("extensions", False)))

@@ -20,7 +20,9 @@ import numpy as np
 
 from imitgp.errors import ProgramError
 from imitgp.program.grammar import Grammar, Rule
-from imitgp.program.tree import GOAL_PARAMS, STRUCTURES, Node, Program, replace_at
+from imitgp.program.structures import get_structure
+from imitgp.program.tree import Node, Program, replace_at
+from imitgp.registry import get
 
 __all__ = ["Limits", "annotate", "annotate_program", "crossover", "generate", "generate_program", "mutate",
            "ramped_program"]
@@ -66,8 +68,6 @@ def generate(grammar: Grammar, rng: np.random.Generator, *, max_depth: int, symb
         op = names[int(rng.choice(len(names), p=weights / weights.sum()))]
     else:
         op = rule.name
-    from imitgp.vision.registry import get
-
     params = get(op).sample_params(rng)
     children = tuple(generate(grammar, rng, max_depth=max_depth - 1, symbol=arg, full=full) for arg in rule.args)
     return Node(op, params, children, symbol)
@@ -80,8 +80,9 @@ def generate_program(structure: str, grammars: Mapping[str, Grammar], rng: np.ra
     ``depth`` (default: the limit's) and ``full`` are for ramped half-and-half
     initialisation (:func:`ramped_program`).
     """
-    trees = {name: _generate_limited(grammars[name], rng, limits, depth, full) for name in STRUCTURES[structure]}
-    params = {name: spec.sample(rng) for name, spec in GOAL_PARAMS.items()} if structure == "restricted" else {}
+    shape = get_structure(structure)
+    trees = {name: _generate_limited(grammars[name], rng, limits, depth, full) for name in shape.trees}
+    params = {name: spec.sample(rng) for name, spec in shape.params.items()}
     return Program(structure, trees, params, grammar=grammars["command"].name)
 
 
@@ -187,8 +188,9 @@ def crossover(a: Program, b: Program, rng: np.random.Generator, *,
     child_a = _with_tree(a, name, tree_a) if _fits(tree_a, limits) else a
     child_b = _with_tree(b, name, tree_b) if _fits(tree_b, limits) else b
     params_a, params_b = dict(child_a.params), dict(child_b.params)
-    if a.structure == "restricted" and rng.random() < 0.5:  # uniform crossover of the goal parameters
-        key = list(GOAL_PARAMS)[int(rng.integers(len(GOAL_PARAMS)))]
+    own = a.shape.params
+    if own and rng.random() < 0.5:  # uniform crossover of the structure's parameters (go-to-goal)
+        key = list(own)[int(rng.integers(len(own)))]
         params_a[key], params_b[key] = b.params[key], a.params[key]
         child_a = Program(child_a.structure, child_a.trees, params_a, child_a.grammar, child_a.camera)
         child_b = Program(child_b.structure, child_b.trees, params_b, child_b.grammar, child_b.camera)
@@ -220,7 +222,7 @@ def mutate(program: Program, grammars: Mapping[str, Grammar], rng: np.random.Gen
     """Regenerate each node's subtree with probability ``rate`` (and each goal parameter).
 
     Beyond the paper, ``param_rate`` > 0 also moves the parameters of each node with
-    that probability by a small step (:meth:`~imitgp.program.types.Param.perturb`,
+    that probability by a small step (:meth:`~imitgp.kinds.Param.perturb`,
     ``param_scale``): subtree regeneration alone rarely tunes a constant or a window.
     """
     trees = {}
@@ -228,7 +230,7 @@ def mutate(program: Program, grammars: Mapping[str, Grammar], rng: np.random.Gen
         new = _mutate_tree(tree, grammars[name], rng, rate, 1, limits, param_rate, param_scale)
         trees[name] = new if _fits(new, limits) else tree
     params = dict(program.params)
-    for name, spec in GOAL_PARAMS.items():
+    for name, spec in program.shape.params.items():
         if name in params and rng.random() < rate:
             params[name] = spec.sample(rng)
     if all(trees[n] is program.trees[n] for n in trees) and params == dict(program.params):

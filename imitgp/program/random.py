@@ -10,23 +10,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from imitgp.kinds import Kind
 from imitgp.program.tree import Node, Program
-from imitgp.program.types import Kind
-from imitgp.vision.registry import REGISTRY as _REGISTRY
-from imitgp.vision.registry import Primitive, get
+from imitgp.registry import Primitive, primitives
 
 __all__ = ["random_program", "random_tree"]
 
-# Terminals that need a context the command structure does not give.
-_CONTEXT_TERMINALS = {"previouslyFilteredImage"}
 
 
 def _candidates(kind: Kind, *, terminal: bool, extensions: bool, exclude: set[str]) -> list[Primitive]:
-    get("videoImage")  # load the built-ins
-    out = [p for p in _REGISTRY.values()
-           if p.returns is kind and p.name not in exclude and (extensions or not p.extension)
-           and (not terminal or not p.inputs)]
-    return out
+    # not the detection tree's filtered image: the command structure has no detection tree
+    return [p for p in primitives().values()
+            if p.returns is kind and p.name not in exclude and (extensions or not p.extension)
+            and not p.reads_filtered and (not terminal or not p.inputs)]
 
 
 def random_tree(kind: Kind, rng: np.random.Generator, *, max_depth: int = 5, extensions: bool = False,
@@ -36,7 +32,7 @@ def random_tree(kind: Kind, rng: np.random.Generator, *, max_depth: int = 5, ext
     Types without terminals (FLOW, BOOL, COMMAND) keep growing past the bound by
     their shortest route to a terminal.
     """
-    exclude = _CONTEXT_TERMINALS | (exclude or set())
+    exclude = exclude or set()
     options = _candidates(kind, terminal=max_depth <= 1, extensions=extensions, exclude=exclude)
     if not options:
         options = _candidates(kind, terminal=False, extensions=extensions, exclude=exclude)

@@ -3,16 +3,7 @@
 A :class:`Node` is an operation (a registered primitive's name), its parameters
 and its children; it may remember the grammar non-terminal it derives from (the
 GP operators use it). A :class:`Program` groups the trees of a controller
-structure (DESIGN.md "Programs"):
-
-``command``
-    one tree, root ``directMove`` (paper sec. 6);
-``free``
-    one tree, which may also read the target's distance and direction (sec. 3.3);
-``restricted``
-    a ``detection`` tree (BOOL) and a ``command`` tree that may read the detection
-    tree's filtered image; when no obstacle is detected the robot goes to the
-    target at an evolved speed (sec. 3.3, Fig. 2).
+structure (:mod:`imitgp.program.structures`: ``command``, ``free``, ``restricted``).
 
 JSON (``best.json``) has a format version and loads back exactly; loading checks
 every node (known primitive, children of the right types, parameters in range) and
@@ -35,13 +26,14 @@ from typing import Any
 
 import numpy as np
 
+from imitgp import registry as _registry
 from imitgp.errors import ProgramError
-from imitgp.program.types import Kind, Param, Uniform
-from imitgp.vision import registry as _registry
+from imitgp.program.structures import GOAL_MAX_YAW, GOAL_PARAMS, OUTPUTS, STRUCTURES, Structure, get_structure
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "GOAL_MAX_YAW",
     "GOAL_PARAMS",
     "OUTPUTS",
     "STRUCTURES",
@@ -55,22 +47,7 @@ __all__ = [
 
 FORMAT_NAME = "imitgp-program"
 FORMAT_VERSION = 1
-
-# Which trees each structure has, and the type of each tree's root.
-STRUCTURES: dict[str, dict[str, Kind]] = {
-    "command": {"command": Kind.COMMAND},
-    "free": {"command": Kind.COMMAND},
-    "restricted": {"detection": Kind.BOOL, "command": Kind.COMMAND},
-}
-# The restricted structure's go-to-goal behaviour (no obstacle): forward speed and
-# a proportional turn toward the target, yaw = gain * direction, bounded.
-GOAL_PARAMS: dict[str, Param] = {
-    "goal_speed": Uniform(0.0, 60.0, unit="cm/s"),
-    "goal_gain": Uniform(0.0, 3.0, unit="(deg/s)/deg"),
-}
-GOAL_MAX_YAW = 90.0  # deg/s
-# The two command outputs, in the order of directMove's inputs.
-OUTPUTS = ("forward", "yaw")
+MAX_DEPTH = 100  # levels a program file may nest: far beyond any recipe's max_depth
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,7 +59,7 @@ class Node:
     op : str
         The primitive's registered name.
     params : mapping
-        Parameter values (window pairs as tuples of :class:`~imitgp.program.types.Window`).
+        Parameter values (window pairs as tuples of :class:`~imitgp.kinds.Window`).
     children : tuple of Node
         Inputs, in the primitive's order.
     symbol : str, optional
@@ -96,8 +73,8 @@ class Node:
 
     def __post_init__(self) -> None:
         params = dict(self.params)
-        spec = _registry.REGISTRY.get(self.op) or (_registry.get(self.op) if _known(self.op) else None)
-        if spec is not None:
+        if _registry.known(self.op):
+            spec = _registry.get(self.op)
             params = {k: spec.params[k].normalize(v) if k in spec.params else v for k, v in params.items()}
         object.__setattr__(self, "params", MappingProxyType(params))
         object.__setattr__(self, "children", tuple(self.children))
@@ -120,7 +97,8 @@ class Node:
     def reads_filtered(self) -> bool:
         """Whether the subtree reads ``previouslyFilteredImage`` (its value then depends on
         the detection tree too, not on the subtree alone)."""
-        return self.op == "previouslyFilteredImage" or any(c.reads_filtered for c in self.children)
+        return (_registry.known(self.op) and self.primitive.reads_filtered) or \
+            any(c.reads_filtered for c in self.children)
 
     @cached_property
     def size(self) -> int:
@@ -150,8 +128,10 @@ class Node:
         return out
 
     @classmethod
-    def from_json(cls, data: Any, where: str = "tree") -> Node:
+    def from_json(cls, data: Any, where: str = "tree", depth: int = 1) -> Node:
         """Build and check a tree; ProgramError names the node (path) and the problem."""
+        if depth > MAX_DEPTH:
+            raise ProgramError(f"{where.split('/')[0]}: the tree is nested too deep (more than {MAX_DEPTH} levels)")
         if not isinstance(data, dict) or not isinstance(data.get("op"), str):
             raise ProgramError(f"{where}: a node must be an object with an 'op' string, got {_short(data)}")
         op = data["op"]
@@ -166,8 +146,12 @@ class Node:
         raw = data.get("params", {})
         if not isinstance(raw, dict):
             raise ProgramError(f"{here}: params must be an object")
-        params = {name: spec.params[name].from_json(value) if name in spec.params else value
-                  for name, value in raw.items()}
+        params = {}
+        for name, value in raw.items():
+            try:
+                params[name] = spec.params[name].from_json(value) if name in spec.params else value
+            except ValueError as why:
+                raise ProgramError(f"{here}: parameter {name}: {why}") from None
         problem = spec.check_params(params)
         if problem:
             raise ProgramError(f"{here}: {problem}")
@@ -177,7 +161,7 @@ class Node:
         if len(children_data) != len(spec.inputs):
             raise ProgramError(f"{here}: takes {len(spec.inputs)} inputs "
                                f"({', '.join(k.value for k in spec.inputs) or 'none'}), got {len(children_data)}")
-        children = tuple(cls.from_json(child, f"{here}/{i}") for i, child in enumerate(children_data))
+        children = tuple(cls.from_json(child, f"{here}/{i}", depth + 1) for i, child in enumerate(children_data))
         for i, (child, kind) in enumerate(zip(children, spec.inputs)):
             if child.primitive.returns is not kind:
                 raise ProgramError(f"{here}: input {i} must be {kind.value}, but {child.op} gives "
@@ -207,12 +191,30 @@ class Node:
         return "\n".join(lines)
 
 
-def _known(op: str) -> bool:
+def _check_camera(camera: Any) -> None:
+    """A program's camera is None or what ``Camera.to_dict`` writes (sizes 1..MAX_SIDE)."""
+    if camera is None:
+        return
+    from imitgp.data.camera import Camera
+
+    if not isinstance(camera, Mapping):
+        raise ProgramError(f"camera: must be an object (width, height, fx, fy, cx, cy), got {_short(camera)}")
     try:
-        _registry.get(op)
-    except KeyError:
-        return False
-    return True
+        Camera.from_dict(camera)
+    except KeyError as missing:
+        raise ProgramError(f"camera: lacks {missing} (width, height, fx, fy, cx, cy)") from None
+    except (TypeError, ValueError) as why:
+        raise ProgramError(f"camera: {why}") from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """A JSON object, refusing a key given twice (json keeps the last one silently)."""
+    out: dict = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"key {key!r} is given twice")
+        out[key] = value
+    return out
 
 
 def node(op: str, *children: Node, symbol: str | None = None, **params: Any) -> Node:
@@ -243,7 +245,7 @@ def replace_at(tree: Node, path: tuple[int, ...], new: Node) -> Node:
 def filtered_image_node(detection: Node) -> Node | None:
     """The image the detection tree integrates: the input of its first window integral."""
     for _, current in walk(detection, ""):
-        if current.op == "windowsIntegralCompute":
+        if current.primitive.integrates_windows:
             return current.children[0]
     return None
 
@@ -333,33 +335,32 @@ class Program:
     limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        shape = STRUCTURES.get(self.structure)
-        if shape is None:
-            raise ProgramError(f"unknown structure {self.structure!r} (use one of {', '.join(STRUCTURES)})")
-        if set(self.trees) != set(shape):
-            raise ProgramError(f"a {self.structure} program has trees {', '.join(shape)}, got "
+        shape = get_structure(self.structure)
+        if set(self.trees) != set(shape.trees):
+            raise ProgramError(f"a {self.structure} program has trees {', '.join(shape.trees)}, got "
                                f"{', '.join(self.trees) or 'none'}")
-        for name, kind in shape.items():
+        for name, kind in shape.trees.items():
             root = self.trees[name]
             if root.primitive.returns is not kind:
                 raise ProgramError(f"{name}: the root must give {kind.value}, {root.op} gives "
                                    f"{root.primitive.returns.value}")
-        uses_filtered = any(n.op == "previouslyFilteredImage" for _, n in walk(self.trees["command"], ""))
-        if uses_filtered and self.structure != "restricted":
-            raise ProgramError("command: previouslyFilteredImage needs the restricted structure "
-                               "(a detection tree to filter the image)")
-        if self.structure == "restricted":
-            detection = self.trees["detection"]
-            if uses_filtered and filtered_image_node(detection) is None:
-                raise ProgramError("detection: has no windowsIntegralCompute, so there is no filtered image")
-            if any(n.op == "previouslyFilteredImage" for _, n in walk(detection, "")):
-                raise ProgramError("detection: cannot read previouslyFilteredImage (it makes it)")
-            for name, spec in GOAL_PARAMS.items():
-                if name not in self.params:
-                    raise ProgramError(f"params: the restricted structure needs {name}")
-                problem = spec.check(self.params[name])
-                if problem:
-                    raise ProgramError(f"params: {name} {problem}")
+            reader = next((n for _, n in walk(root, "") if n.primitive.reads_filtered), None)
+            if reader is None:
+                continue
+            if name == shape.switch:
+                raise ProgramError(f"{name}: cannot read {reader.op} (it makes it)")
+            if not shape.may_read_filtered(name):
+                raise ProgramError(f"{name}: {reader.op} needs the restricted structure "
+                                   "(a detection tree to filter the image)")
+            if filtered_image_node(self.trees[shape.switch]) is None:  # type: ignore[index]
+                raise ProgramError(f"{shape.switch}: has no window integral, so there is no filtered image")
+        for name, spec in shape.params.items():
+            if name not in self.params:
+                raise ProgramError(f"params: the {self.structure} structure needs {name}")
+            problem = spec.check(self.params[name])
+            if problem:
+                raise ProgramError(f"params: {name} {problem}")
+        _check_camera(self.camera)
         object.__setattr__(self, "trees", MappingProxyType(dict(self.trees)))
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
         object.__setattr__(self, "scaling", MappingProxyType(_pairs(self.scaling, "scaling", bounds=False)))
@@ -378,6 +379,11 @@ class Program:
         return _clip(forward, self.limits.get("forward")), _clip(yaw, self.limits.get("yaw"))
 
     @property
+    def shape(self) -> Structure:
+        """The description of this program's structure (its trees, parameters, switch)."""
+        return STRUCTURES[self.structure]
+
+    @property
     def size(self) -> int:
         return sum(t.size for t in self.trees.values())
 
@@ -393,7 +399,7 @@ class Program:
 
     def nodes(self) -> Iterator[tuple[str, Node]]:
         """Every ``(path, node)`` of every tree."""
-        for name in STRUCTURES[self.structure]:
+        for name in self.shape.trees:
             yield from walk(self.trees[name], name)
 
     def pretty(self) -> str:
@@ -412,7 +418,7 @@ class Program:
                 parts.append(f"bounded to [{lo:g}, {hi:g}] {units[output]}")
             if parts:
                 lines.append(f"{output} = " + ", ".join(parts))
-        for name in STRUCTURES[self.structure]:
+        for name in self.shape.trees:
             lines.append(f"{name}:")
             lines.extend("  " + line for line in self.trees[name].pretty().splitlines())
         return "\n".join(lines)
@@ -480,12 +486,31 @@ class Program:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Program:
-        """Read and check a program file; ProgramError (one line) when anything is wrong."""
+        """Read and check a program file, or a shipped controller by name
+        (``reference-flow-balance``, see :mod:`imitgp.program.shipped`); ProgramError
+        (one line) when anything is wrong."""
+        from imitgp.program import shipped
+
         path = Path(path)
-        if not path.is_file():
-            raise ProgramError(f"{path}: no such program file")
+        resource = shipped.controller(str(path)) if shipped.is_name(path) and not path.exists() else None
+        if resource is not None:
+            text, where = resource.read_text(encoding="utf-8"), f"{path}.json (shipped)"
+        elif not path.is_file():
+            names = ", ".join(shipped.controllers())
+            raise ProgramError(f"{path}: no such program file (shipped controllers: {names})")
+        else:
+            try:
+                text, where = path.read_text(encoding="utf-8"), str(path)
+            except UnicodeDecodeError:
+                raise ProgramError(f"{path}: not a program (not UTF-8 text)") from None
+            except OSError as error:
+                raise ProgramError(f"{path}: cannot read ({error.strerror})") from None
         try:
-            data = json.loads(path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise ProgramError(f"{path}: not valid JSON ({error})") from None
-        return cls.from_json(data, where=str(path))
+            data = json.loads(text, object_pairs_hook=_unique_keys)
+        except json.JSONDecodeError as error:
+            raise ProgramError(f"{where}: not valid JSON ({error})") from None
+        except ValueError as error:  # a key given twice
+            raise ProgramError(f"{where}: {error}") from None
+        except RecursionError:
+            raise ProgramError(f"{where}: nested too deep to be a program (more than {MAX_DEPTH} levels)") from None
+        return cls.from_json(data, where=where)

@@ -30,6 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from imitgp.data.camera import MAX_SIDE
 from imitgp.errors import ImitgpError, RecipeError, WorldError
 from imitgp.evaluate.evaluation import EvaluationSpec, Key, Score, list_of
 from imitgp.evaluate.streaming import Controller
@@ -57,9 +58,9 @@ TABLE: dict[str, Key] = {
     "test_world": Key(str, "", "The world of the test courses (default: world; e.g. bookshelves-test, its "
                                "obstacles moved)."),
     "t_max": Key(float, 0.0, "Time limit per course, s (the paper: 30 or 60; 0: each course's own).",
-                 minimum=0.0),
+                 minimum=0.0, maximum=3600.0),
     "size": Key(list_of(int), [320, 160], "Camera image size [width, height] (as the program's filters expect)."),
-    "hfov": Key(float, 100.0, "Horizontal field of view of the camera, degrees.", minimum=1.0),
+    "hfov": Key(float, 100.0, "Horizontal field of view of the camera, degrees.", minimum=1.0, maximum=179.0),
 }
 """The recipe's ``[goal]`` table (a goal phase may override any key)."""
 
@@ -226,8 +227,8 @@ class GoalSpec(EvaluationSpec):
 
     @classmethod
     def check(cls, values, recipe, where: str) -> None:
-        if len(values["size"]) != 2 or min(values["size"]) < 1:
-            raise RecipeError(f"{where} size must be [width, height], got {values['size']}")
+        if len(values["size"]) != 2 or not all(1 <= v <= MAX_SIDE for v in values["size"]):
+            raise RecipeError(f"{where} size must be [width, height] of 1..{MAX_SIDE} pixels, got {values['size']}")
         for world_key, courses_key in (("world", "courses"), ("validation_world", "validation_courses"),
                                        ("test_world", "test_courses")):
             name = values[world_key] or values["world"]

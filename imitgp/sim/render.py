@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from imitgp.data.camera import Camera
+from imitgp.errors import WorldError
 from imitgp.sim.world import World, load_world
 
 __all__ = ["map_image", "map_pixels", "render_map", "render_tracks", "render_view", "view_image"]
@@ -180,8 +181,30 @@ def render_tracks(world: str | Path | World, runs, path: str | Path, *, title: s
     return img
 
 
-def _write(path: str | Path, img: np.ndarray) -> None:
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+
+
+def check_image_path(path: str | Path) -> Path:
+    """``path`` if OpenCV writes images of its type; WorldError otherwise."""
     path = Path(path)
+    if path.suffix.lower() not in IMAGE_SUFFIXES:
+        raise WorldError(f"{path}: not an image file name; use one of {', '.join(IMAGE_SUFFIXES)}")
+    return path
+
+
+def _write(path: str | Path, img: np.ndarray) -> None:
+    """Write the image atomically (a temporary of the same type, then renamed)."""
+    from imitgp._files import atomic_write_with
+
+    path = check_image_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), img):
-        raise OSError(f"cannot write {path}")
+
+    def write(target: Path) -> None:
+        try:
+            written = cv2.imwrite(str(target), img)
+        except cv2.error:
+            written = False
+        if not written or not target.is_file():
+            raise OSError(28, "the image could not be written (no space left on device?)", str(path))
+
+    atomic_write_with(path, write, keep_suffix=True)

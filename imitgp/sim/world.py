@@ -18,6 +18,8 @@ import difflib
 import itertools
 import math
 import tomllib
+from importlib import resources
+from importlib.resources.abc import Traversable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -40,7 +42,7 @@ __all__ = [
     "world_names",
 ]
 
-WORLDS_DIR = Path(__file__).parent / "worlds"
+WORLDS_DIR = resources.files("imitgp.sim") / "worlds"  # package data, in any install
 SURFACE_TEXTURES = ("brick", "bookshelf", "plain", "noise", "plaster", "door", "wood")
 FLOOR_TEXTURES = ("tiles", "carpet", "lino")
 
@@ -238,7 +240,7 @@ class World:
 
 def world_names() -> list[str]:
     """Names of the built-in worlds, sorted."""
-    return sorted(p.stem for p in WORLDS_DIR.glob("*.toml"))
+    return sorted(p.name[:-5] for p in WORLDS_DIR.iterdir() if p.name.endswith(".toml"))
 
 
 def load_world(world: str | Path | World) -> World:
@@ -272,11 +274,11 @@ def load_world(world: str | Path | World) -> World:
     return _parse(data, path)
 
 
-def _resolve(world: str | Path) -> Path:
+def _resolve(world: str | Path) -> Path | Traversable:
     text = str(world)
     if isinstance(world, str) and "/" not in text and not text.endswith(".toml"):
         path = WORLDS_DIR / f"{text}.toml"
-        if not path.exists():
+        if not path.is_file():
             names = world_names()
             hint = difflib.get_close_matches(text, names, n=1)
             tip = f"did you mean {hint[0]}?" if hint else f"built-in worlds: {', '.join(names)}"

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imitgp.errors import DatasetError, ImitgpError, RecipeError
+from imitgp.errors import DatasetError, ImitgpError, RunError
 from imitgp.evolve import rundir as _rundir
 
 __all__ = [
@@ -77,7 +77,7 @@ def commands_on_clips(record: RunRecord, clips: int = 3) -> list[ClipCommands]:
 
     Raises
     ------
-    RecipeError
+    RunError
         The run has no ``best.json``.
     DatasetError
         The run's dataset is gone or lacks its clips.
@@ -85,7 +85,7 @@ def commands_on_clips(record: RunRecord, clips: int = 3) -> list[ClipCommands]:
     if clips <= 0:
         return []
     if record.best is None:
-        raise RecipeError(f"{record.path}: no best.json (the run has not finished); "
+        raise RunError(f"{record.path}: no best.json (the run has not finished); "
                           "use --clips 0 to leave the commands out")
     from imitgp.evaluate.imitation import Imitation
     from imitgp.evaluate.scoring import program_data
@@ -361,7 +361,7 @@ def write_report(run_dir: str | Path, out: str | Path | None = None, *, clips: i
 
     Raises
     ------
-    RecipeError
+    RunError
         Not a run directory, or damaged files.
     DatasetError
         The dataset the run used is gone (with ``clips > 0``).

@@ -47,8 +47,8 @@ from imitgp.data.reader import Clip
 from imitgp.errors import ImitgpError
 from imitgp.evaluate.batched import BatchedResult
 from imitgp.evaluate.objectives import ClipScore, imitation_score, mean_scores
+from imitgp.kinds import Kind
 from imitgp.program.tree import Node, Program
-from imitgp.program.types import Kind
 from imitgp.view import _display
 from imitgp.vision.integral import window_bounds
 
@@ -138,6 +138,7 @@ class _Entry:
     path: str
     node: Node
     parent: str | None
+    parent_node: Node | None = None
 
     @property
     def kind(self) -> Kind:
@@ -151,11 +152,11 @@ class _Entry:
 def _entries(program: Program) -> list[_Entry]:
     """Every node with its parent, in pre-order."""
     pairs = list(program.nodes())
-    paths = {path for path, _ in pairs}
+    nodes = dict(pairs)
     out = []
     for path, current in pairs:
         parent = path.rsplit("/", 1)[0]
-        out.append(_Entry(path, current, parent if parent in paths else None))
+        out.append(_Entry(path, current, parent if parent in nodes else None, nodes.get(parent)))
     return out
 
 
@@ -252,12 +253,17 @@ def _log_node_info(rr: Any, entry: _Entry, recording: Any) -> None:
     ), static=True, recording=recording)
 
 
+def _is_camera(node: Node) -> bool:
+    """The camera image itself (``videoImage``): it reads the context's image and nothing else."""
+    return node.primitive.reads == {"image"}
+
+
 def _log_node(rr: Any, entry: _Entry, value: Any, times: _Times, jpeg_quality: int | None,
               recording: Any) -> None:
     entity = node_entity(entry.path)
     kind = entry.kind
     if kind is Kind.IMAGE:
-        if entry.node.op == "videoImage":
+        if _is_camera(entry.node):  # the camera view shows it already
             return
         frames = list(value)
         shown = _display.display_range(frames)
@@ -391,7 +397,7 @@ def log_program(program: Program, clip: Clip, result: BatchedResult, *, recordin
         value = result.outputs.get(entry.path)
         if value is not None:
             _log_node(rr, entry, value, times, jpeg_quality, recording)
-        if entry.node.op == "windowsIntegralCompute":
+        if entry.node.primitive.integrates_windows:
             _log_windows(rr, entry, result.outputs, clip, recording)
     rr.log(f"{SCORES}/{clip.name}", rr.AnyValues(**_score_values(score), valid=result.valid,
                                                   error=result.error or ""), static=True, recording=recording)
@@ -493,14 +499,14 @@ def program_blueprint(program: Program, *, extra_views: Sequence[Any] = ()) -> r
     node_views = []
     for entry in _post_order(program):
         node, kind = entry.node, entry.kind
-        if node.op == "windowsIntegralCompute" and node.children[0].op == "videoImage":
+        if node.primitive.integrates_windows and _is_camera(node.children[0]):
             camera_contents.append(f"+ /{windows_entity(entry.path)}")
         if kind in (Kind.IMAGE, Kind.FLOW):
-            if node.op == "videoImage":
+            if _is_camera(node):
                 continue
             contents = [f"+ /{node_entity(entry.path)}", f"+ /{node_entity(entry.path)}/arrows"]
             parent = entry.parent
-            if parent is not None and parent.rsplit("/", 1)[-1].endswith("windowsIntegralCompute"):
+            if entry.parent_node is not None and entry.parent_node.primitive.integrates_windows:
                 contents.append(f"+ /{windows_entity(parent)}")
             node_views.append(rrb.Spatial2DView(origin="/", contents=contents, name=_short(node.label())))
         elif kind in (Kind.REAL, Kind.BOOL) and node.op != "scalarConstant":

@@ -285,7 +285,7 @@ def log_run(run_dir: str | Path | RunRecord, recording: rr.RecordingStream | Non
 
     Raises
     ------
-    RecipeError
+    RunError
         Not a run directory, or its files are damaged.
     """
     if scale not in ("log", "linear"):
@@ -387,7 +387,7 @@ def inspect_run(run_dir: str | Path, *, save: str | Path | None = None, spawn: b
 
     Raises
     ------
-    RecipeError
+    RunError
         Not a run directory, or its files are damaged (checked before anything is written).
     """
     rr = _rerun()
@@ -404,7 +404,7 @@ def inspect_run(run_dir: str | Path, *, save: str | Path | None = None, spawn: b
             raise ImitgpError(f"{target}: cannot write there ({error.strerror})") from None
     # The sinks first, then the data (NOTES-apis.md).
     if spawn and target is not None:
-        rr.spawn(connect=False)  # a viewer, fed by a gRPC sink beside the file
+        rr.spawn(connect=False, recording=recording)  # a viewer, fed by a gRPC sink beside the file
         recording.set_sinks(rr.FileSink(str(target)), rr.GrpcSink(), default_blueprint=blueprint)
     elif spawn:
         recording.spawn(default_blueprint=blueprint)

@@ -1,16 +1,9 @@
-"""The vision primitives of Barate & Manzanera 2009 (sec. 3.2, Table 1) and their registry.
+"""The vision primitives of Barate & Manzanera 2009 (sec. 3.2, Table 1).
 
 Spatial and temporal filters, optical flow and its projections, window integrals,
-scalar operators and terminals: each one decorated function registered in
-:data:`imitgp.vision.registry.REGISTRY` (see :mod:`imitgp.vision.registry`).
+scalar operators and terminals: each one decorated function, registered in
+:mod:`imitgp.registry` when this package is imported (importing :mod:`imitgp.program`
+does it for every user of programs). Depends on the kinds and the registry only.
 """
 
-from imitgp.vision.registry import REGISTRY, FrameContext, Primitive, get, primitive
-
-__all__ = ["REGISTRY", "FrameContext", "Primitive", "all_primitives", "get", "primitive"]
-
-
-def all_primitives() -> dict[str, Primitive]:
-    """Every registered primitive by name (the built-in ones loaded)."""
-    get("videoImage")
-    return REGISTRY
+from imitgp.vision import integral, motion, scalar, spatial, temporal  # noqa: F401  (registers them)

@@ -5,7 +5,7 @@ means of the pixels of window pair i: a window on the left half and its mirror
 on the right. Coordinates are relative to the image size, so a pair applies to a
 subsampled image too. Means come from one integral image per frame.
 
-The output is linear in alpha_0 and the alpha_i (:class:`~imitgp.vision.registry.Linear`):
+The output is linear in alpha_0 and the alpha_i (:class:`~imitgp.registry.Linear`):
 the features are the mu_i, which depend on the windows' bounds and operators only,
 so fitness can fit the coefficients by least squares and cache the features.
 """
@@ -20,8 +20,8 @@ from typing import Annotated
 import cv2
 import numpy as np
 
-from imitgp.program.types import Kind, Uniform, Window, WindowPairs
-from imitgp.vision.registry import Image, Linear, primitive
+from imitgp.kinds import Kind, Uniform, Window, WindowPairs
+from imitgp.registry import Image, Linear, primitive
 
 ALPHA0 = Uniform(-180.0, 180.0)
 
@@ -76,7 +76,7 @@ WINDOWS_LINEAR = Linear(features=window_features, feature_key=_feature_key, coef
                         with_coefficients=_with_coefficients)
 
 
-@primitive(returns=Kind.REAL, symbol="REAL", linear=WINDOWS_LINEAR)
+@primitive(returns=Kind.REAL, symbol="REAL", linear=WINDOWS_LINEAR, integrates_windows=True)
 def windowsIntegralCompute(
     image: Image,
     *,

@@ -18,9 +18,9 @@ from typing import Annotated
 
 import numpy as np
 
-from imitgp.program.types import Kind, Normal, Uniform
+from imitgp.kinds import Kind, Normal, Uniform
 from imitgp.vision import flow as _flow
-from imitgp.vision.registry import Flow, FrameContext, Image, primitive
+from imitgp.registry import Flow, FrameContext, Image, primitive
 
 
 def scaled_k(ctx: FrameContext, shape: tuple[int, ...]) -> np.ndarray:

@@ -13,8 +13,8 @@ from typing import Annotated
 
 import numpy as np
 
-from imitgp.program.types import Kind, Normal
-from imitgp.vision.registry import Bool, FrameContext, Real, primitive
+from imitgp.kinds import Kind, Normal
+from imitgp.registry import Bool, FrameContext, Real, primitive
 
 DIVIDE_EPSILON = 1e-6
 
@@ -78,25 +78,25 @@ def not_(x: Bool):
     return np.logical_not(x)
 
 
-@primitive(returns=Kind.IMAGE, symbol="IMAGE", mode="terminal")
+@primitive(returns=Kind.IMAGE, symbol="IMAGE", mode="terminal", reads=("image",))
 def videoImage(*, ctx: FrameContext):
     """The camera image."""
     return ctx.image
 
 
-@primitive(returns=Kind.IMAGE, symbol="IMAGE", mode="terminal")
+@primitive(returns=Kind.IMAGE, symbol="IMAGE", mode="terminal", reads=("filtered",))
 def previouslyFilteredImage(*, ctx: FrameContext):
     """The image filtered by the obstacle-detection tree (restricted structure only)."""
     return ctx.filtered
 
 
-@primitive(returns=Kind.REAL, symbol="REAL", mode="terminal")
+@primitive(returns=Kind.REAL, symbol="REAL", mode="terminal", reads=("target_distance",))
 def targetDistance(*, ctx: FrameContext):
     """Distance to the target, cm."""
     return np.asarray(ctx.target_distance, np.float64)
 
 
-@primitive(returns=Kind.REAL, symbol="REAL", mode="terminal")
+@primitive(returns=Kind.REAL, symbol="REAL", mode="terminal", reads=("target_direction",))
 def targetDirection(*, ctx: FrameContext):
     """Direction of the target, degrees, left positive."""
     return np.asarray(ctx.target_direction, np.float64)

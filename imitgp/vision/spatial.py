@@ -15,8 +15,8 @@ from typing import Annotated
 import cv2
 import numpy as np
 
-from imitgp.program.types import Choice, Kind, Normal, Uniform
-from imitgp.vision.registry import Image, primitive
+from imitgp.kinds import Choice, Kind, Normal, Uniform
+from imitgp.registry import Image, primitive
 
 LAPLACIAN_KERNEL = np.array([[0, 1, 0], [1, -4, 1], [0, 1, 0]], np.float32)
 # Sobel "vertical" (responds to vertical edges, d/dx) and "horizontal" (d/dy), as in the paper.

@@ -11,8 +11,8 @@ from typing import Annotated
 import cv2
 import numpy as np
 
-from imitgp.program.types import Kind, Uniform
-from imitgp.vision.registry import Image, primitive
+from imitgp.kinds import Kind, Uniform
+from imitgp.registry import Image, primitive
 
 
 @primitive(returns=Kind.IMAGE, symbol="TEMPORAL_FILTER", mode="pair")

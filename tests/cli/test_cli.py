@@ -189,9 +189,7 @@ def test_the_donkeycar_workflow_on_the_real_tub(tmp_path):
     shown = imitgp("datasets", "info", dataset)
     assert "seg-000" in shown.stdout and "max_yaw_deg 90.0" in shown.stdout
     recipe = (Path(__file__).resolve().parents[2] / "recipes" / "donkeycar.toml").read_text()
-    grammar = Path(__file__).resolve().parents[2] / "recipes" / "grammars" / "command.toml"
-    recipe = recipe.replace('"../datasets/donkey-tub.mcap"', f'"{dataset}"').replace(
-        '"grammars/command.toml"', f'"{grammar}"')
+    recipe = recipe.replace('"../datasets/donkey-tub.mcap"', f'"{dataset}"')
     (tmp_path / "donkeycar.toml").write_text(recipe)
     run = tmp_path / "run"
     done = imitgp("evolve", tmp_path / "donkeycar.toml", "--out", run, "--set", "evolution.islands=1",

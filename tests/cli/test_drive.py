@@ -10,7 +10,7 @@ import numpy as np
 from tests.cli.test_cli import assert_user_error, imitgp
 from tests.conftest import write_video
 
-REFERENCE = Path(__file__).resolve().parents[2] / "recipes" / "programs" / "reference-flow-balance.json"
+REFERENCE = Path(__file__).resolve().parents[2] / "imitgp" / "program" / "controllers" / "reference-flow-balance.json"
 
 
 def test_drive_a_video_writes_commands_in_the_import_format(tmp_path):

@@ -233,11 +233,24 @@ def test_missing_image_file(tmp_path):
     assert "catalog_0.catalog: line 2" in str(err)
 
 
-def test_undecodable_image(tmp_path):
-    tub = _make_tub(tmp_path / "tub", [0, 50, 100])
+def test_a_damaged_image_is_skipped_with_a_warning(tmp_path):
+    tub = _make_tub(tmp_path / "tub", [0, 50, 100, 150])
     (tub / "images" / "2_cam_image_array_.png").write_bytes(b"not an image")
+    ok, jpeg = cv2.imencode(".jpg", np.full((12, 16, 3), 99, np.uint8))
+    (tub / "images" / "3_cam_image_array_.png").write_bytes(jpeg.tobytes()[:-40])  # cut short: no end marker
     out = tmp_path / "o.mcap"
-    _assert_one_line_error("does not decode", lambda: import_tub(tub, out))
+    with pytest.warns(UserWarning, match=r"2 damaged image\(s\) skipped \(first: 2_cam_image_array_.png does not "
+                                         r"decode\)"):
+        summary = import_tub(tub, out)
+    assert summary.frames == 2 and summary.commands == 4
+
+
+def test_no_decodable_image_is_an_error(tmp_path):
+    tub = _make_tub(tmp_path / "tub", [0, 50])
+    for k in (0, 1):
+        (tub / "images" / f"{k}_cam_image_array_.png").write_bytes(b"not an image")
+    out = tmp_path / "o.mcap"
+    _assert_one_line_error("no image of the tub decodes", lambda: import_tub(tub, out))
     assert not out.exists() and not list(tmp_path.glob("*.part"))
 
 

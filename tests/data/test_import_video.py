@@ -20,7 +20,7 @@ def _csv(tmp_path, seconds=3.0, rate=20.0, name="c.csv"):
 @pytest.mark.parametrize("fourcc,suffix", [("MJPG", ".avi"), ("mp4v", ".mp4")])
 def test_video_import_gives_gray_frames_commands_and_clips(tmp_path, fourcc, suffix):
     video = tmp_path / f"run{suffix}"
-    bgr = write_video(video, frames=30, fps=10.0, size=(160, 120), fourcc=fourcc)
+    write_video(video, frames=30, fps=10.0, size=(160, 120), fourcc=fourcc)
     csv, rows = _csv(tmp_path)
     out = tmp_path / "run.mcap"
     summary = import_video(video, csv, out, hfov_deg=70.0, size=(80, 40), plan=ClipPlan(seconds=1.0))
@@ -99,5 +99,7 @@ def test_clip_ranges_count_from_the_first_frame_even_before_the_first_command(tm
         # the first range starts at the first commanded frame (0.4 s), ends at 1.0 s
         assert [(c.start_ns, c.end_ns, c.frames) for c in ds.clips] == [
             (400_000_000, 1_000_000_000, 6), (1_000_000_000, 2_000_000_000, 10)]
-    with pytest.raises(ImportSourceError, match="holds no commanded frame"):
-        import_video(video, csv, tmp_path / "w.mcap", size=None, plan=ClipPlan(ranges=[(5.0, 6.0)]))
+    with pytest.raises(ImportSourceError, match="holds no commanded frame"):  # before the first command
+        import_video(video, csv, tmp_path / "w.mcap", size=None, plan=ClipPlan(ranges=[(0.0, 0.3)]))
+    with pytest.raises(ImportSourceError, match="ends after the recording"):
+        import_video(video, csv, tmp_path / "w.mcap", size=None, plan=ClipPlan(ranges=[(2.0, 6.0)]))

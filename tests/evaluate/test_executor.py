@@ -18,14 +18,14 @@ from imitgp.evaluate.batched import SubtreeCache, run_batched, run_programs
 from imitgp.evaluate.context import clip_context
 from imitgp.evaluate.executor import ProcessExecutor, SerialExecutor, shares
 from imitgp.evaluate.fitting import FitOptions
-from imitgp.evaluate.imitation import Imitation, ImitationSpec
-from imitgp.program.grammar import GRAMMAR_DIR, load_grammar
+from imitgp.evaluate.imitation import ImitationSpec
+from imitgp.program.grammar import load_grammar
 from imitgp.program.operators import Limits, generate_program
 from tests.conftest import write_clips
 
 
 def population(count: int, seed: int = 0, depth: int = 6):
-    grammar = load_grammar(GRAMMAR_DIR / "command.toml")
+    grammar = load_grammar("command")
     rng = np.random.default_rng(seed)
     return [generate_program("command", {"command": grammar}, rng, limits=Limits(depth, 24)) for _ in range(count)]
 
@@ -122,15 +122,21 @@ def test_a_worker_that_dies_is_restarted_and_its_task_retried(dataset):
         idle.join(5)
         assert objectives(pool.evaluate(programs, "0/train")) == expected
         assert any("worker 1 had died" in fault for fault in pool.faults)
+        # Programs not seen before (the workers' caches would answer the old ones at once),
+        # so that the kill lands while worker 0 is in a task.
+        fresh = population(120, seed=8, depth=7)
         busy = pool._procs[0][0].pid
-        killer = threading.Timer(0.05, lambda: os.kill(busy, signal.SIGKILL))  # dies in a task
+        killer = threading.Timer(0.02, lambda: os.kill(busy, signal.SIGKILL))  # dies in a task
         killer.start()
-        again = pool.evaluate(programs, "0/train")
+        again = pool.evaluate(fresh, "0/train")
         killer.join()
+        if pool._procs[0][0].pid == busy:  # a very fast machine finished first: the next batch sees it
+            assert objectives(pool.evaluate(programs, "0/train")) == expected
     finally:
         pool.close()
-    assert objectives(again) == expected
+    assert objectives(again) == objectives(SerialExecutor(specs).evaluate(fresh, "0/train"))
     assert pool._procs[0][0].pid != busy  # it was started again
+    assert any("worker 0" in fault for fault in pool.faults)
 
 
 def test_an_evaluation_past_the_time_limit_is_retried_then_scored_worst(dataset):

@@ -11,7 +11,7 @@ from imitgp.evaluate import Controller, clip_context, run_batched
 from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions, linear_terms, moving_mean
 from imitgp.program.tree import Program, node
-from imitgp.program.types import Window
+from imitgp.kinds import Window
 from imitgp.vision.integral import window_features
 
 LEFT = (Window(0.0, 0.5, 0.0, 1.0, "-", 1.0),)  # left half minus right half

@@ -10,8 +10,9 @@ from imitgp.data.reader import Clip
 from imitgp.evaluate import Controller, clip_context, run_batched
 from imitgp.program.random import random_program
 from imitgp.program.tree import Program, node
-from imitgp.program.types import Kind, Window
-from imitgp.vision import all_primitives
+from imitgp.kinds import Kind, Window
+import imitgp.vision  # noqa: F401  (registers the built-in primitives)
+from imitgp.registry import primitives as all_primitives
 
 # Agreement: both interpreters call the same functions in the same order; only
 # float summation order could differ, so commands agree to 1e-6 relative.

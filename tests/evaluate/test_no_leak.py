@@ -21,11 +21,11 @@ from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions
 from imitgp.evaluate.objectives import imitation_score
 from imitgp.evaluate.scoring import score, score_live
-from imitgp.program.grammar import GRAMMAR_DIR, load_grammar
+from imitgp.program.grammar import load_grammar
 from imitgp.program.operators import Limits, generate_program
 from imitgp.program.tree import Program, node
-from imitgp.program.types import Window
-from imitgp.vision.registry import FrameContext
+from imitgp.kinds import Window
+from imitgp.registry import FrameContext
 
 
 def _steering(count: int, rng: np.random.Generator) -> np.ndarray:
@@ -100,7 +100,7 @@ def _moving_clips(tmp_path, odometry: bool):
 def test_batched_scores_equal_the_streaming_controllers_for_random_programs(tmp_path, odometry):
     clips = _moving_clips(tmp_path, odometry)
     assert rotation_source(clips[0]) == ("odometry" if odometry else "visual")
-    grammar = load_grammar(GRAMMAR_DIR / "command.toml")
+    grammar = load_grammar("command")
     rng = np.random.default_rng(4)
     compared = 0
     for _ in range(40):
@@ -119,7 +119,7 @@ def test_batched_scores_equal_the_streaming_controllers_for_random_programs(tmp_
 
 def test_fitted_programs_run_the_same_live(tmp_path):
     clips = _moving_clips(tmp_path, odometry=False)
-    grammar = load_grammar(GRAMMAR_DIR / "command.toml")
+    grammar = load_grammar("command")
     rng = np.random.default_rng(9)
     fitness = Imitation(clips, fit=FitOptions(coefficients=True, scaling=True, folds=0),
                                limits={"forward": (-50.0, 50.0), "yaw": (-30.0, 30.0)})

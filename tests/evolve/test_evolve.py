@@ -203,6 +203,9 @@ def test_serial_process_and_ray_give_the_same_history_and_front(tmp_path, balanc
                               name=f"{kind}.toml")
         runs[kind] = _run_record(evolve(recipe, out=tmp_path / kind))
     assert runs["serial"] == runs["process"] == runs["ray"]
+    import ray
+
+    assert not ray.is_initialized()  # the Ray it started is shut down: a later `ray stop` cannot end us
 
 
 def test_ray_address_joins_a_cluster_started_with_ray_start(tmp_path, balance_dataset):
@@ -295,8 +298,7 @@ def test_two_phase_evolution_imitates_then_reaches_the_goal(tmp_path):
     # better than the hand-designed flow-balance controller on the learning courses, on G or C
     from imitgp.sim.goal import GoalSpec
 
-    reference = Program.load(Path(__file__).resolve().parents[2] / "recipes" / "programs" /
-                             "reference-flow-balance.json")
+    reference = Program.load("reference-flow-balance")  # a shipped controller, by name
     spec = GoalSpec(world="bookshelves", courses=("a", "d"), t_max=12.0, size=(64, 32))
     mine, theirs = spec.build()(best), spec.build()(reference)
     assert mine.objectives["G"] < theirs.objectives["G"] or mine.objectives["C"] < theirs.objectives["C"]

@@ -45,7 +45,6 @@ def test_the_paper_experiments_have_their_phases():
 
 def test_donkeycar_recipe_loads_once_its_dataset_is_recorded(tmp_path):
     text = (RECIPES / "donkeycar.toml").read_text().replace("../datasets/donkey-tub.mcap", str(tmp_path / "t.mcap"))
-    text = text.replace('"grammars/command.toml"', f'"{RECIPES / "grammars" / "command.toml"}"')
     (tmp_path / "t.mcap").write_bytes(b"x")
     (tmp_path / "donkeycar.toml").write_text(text)
     recipe = load_recipe(tmp_path / "donkeycar.toml")
@@ -117,11 +116,11 @@ def test_grammar_must_fit_the_structure(tmp_path):
     dataset = RECIPES.parent / "datasets" / "corridor-sim.mcap"
     path = tmp_path / "r.toml"
     path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "command"\n'
-                    f'grammar = "{RECIPES / "grammars" / "restricted-command.toml"}"\n')
+                    'grammar = "restricted-command"\n')
     with pytest.raises(RecipeError, match="uses previouslyFilteredImage, which only the command tree"):
         prepare(load_recipe(path))
     path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "command"\n'
-                    f'grammar = "{RECIPES / "grammars" / "restricted-detection.toml"}"\n')
+                    'grammar = "restricted-detection"\n')
     with pytest.raises(RecipeError, match="the command tree gives COMMAND, but grammar restricted-detection"):
         prepare(load_recipe(path))
 
@@ -131,8 +130,7 @@ def test_seed_of_another_structure_is_refused(tmp_path):
 
     dataset = RECIPES.parent / "datasets" / "corridor-sim.mcap"
     path = tmp_path / "r.toml"
-    seed = RECIPES / "programs" / "reference-flow-balance.json"
-    path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "free"\nseeds = ["{seed}"]\n')
+    path.write_text(f'[dataset]\npath = "{dataset}"\n[structure]\nkind = "free"\nseeds = ["reference-flow-balance"]\n')
     with pytest.raises(RecipeError, match="is a command program, the recipe evolves free"):
         prepare(load_recipe(path))
 

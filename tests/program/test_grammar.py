@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from imitgp.errors import GrammarError
-from imitgp.program.grammar import GRAMMAR_DIR, load_grammar
+from imitgp.program.grammar import load_grammar
 from imitgp.program.operators import generate
-from imitgp.program.types import Kind
+from imitgp.kinds import Kind
 
 
 @pytest.mark.parametrize("name", ["command", "restricted-command", "restricted-detection", "free",
@@ -86,4 +86,4 @@ def test_grammar_mistakes_name_file_line_and_rule(tmp_path, body, message):
 def test_missing_grammar_lists_the_shipped_ones(tmp_path):
     with pytest.raises(GrammarError, match="shipped grammars: command, command-morphology"):
         load_grammar("nonesuch")
-    assert (GRAMMAR_DIR / "command.toml").is_file()
+    assert load_grammar("command").name == "command"  # shipped inside the package, found by name

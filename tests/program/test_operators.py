@@ -13,7 +13,7 @@ from imitgp.program.operators import Limits, annotate_program, crossover, genera
 from imitgp.program.tree import Program, node
 
 GRAMMARS = {"command": load_grammar("command")}
-REFERENCE = Path(__file__).resolve().parents[2] / "recipes" / "programs" / "reference-flow-balance.json"
+REFERENCE = Path(__file__).resolve().parents[2] / "imitgp" / "program" / "controllers" / "reference-flow-balance.json"
 
 
 def symbols(program):

@@ -10,7 +10,7 @@ import pytest
 from imitgp.errors import ProgramError
 from imitgp.program.random import random_program
 from imitgp.program.tree import Node, Program, node
-from imitgp.program.types import Window
+from imitgp.kinds import Window
 
 
 def reference_like() -> Program:

@@ -16,7 +16,7 @@ from imitgp.program.tree import Program, node
 from imitgp.sim.goal import APPROACH_SPEED, GoalSpec, drive
 from imitgp.sim.protocol import Command, Observation, Pose
 
-REFERENCE = Path(__file__).resolve().parents[2] / "recipes" / "programs" / "reference-flow-balance.json"
+REFERENCE = Path(__file__).resolve().parents[2] / "imitgp" / "program" / "controllers" / "reference-flow-balance.json"
 
 
 class Corridor:

@@ -17,13 +17,13 @@ from imitgp.errors import DatasetError, ImitgpError
 from imitgp.evaluate import clip_context, run_batched
 from imitgp.evaluate.objectives import imitation_score
 from imitgp.program.tree import Program, node
-from imitgp.program.types import Window
+from imitgp.kinds import Window
 from imitgp.view import log_program, log_summary, open_recording, program_blueprint
 from imitgp.view.rerun_program import node_entity, windows_entity
 from imitgp.vision.integral import window_bounds
 from tests.conftest import write_clips
 
-REFERENCE = Path(__file__).resolve().parents[2] / "recipes" / "programs" / "reference-flow-balance.json"
+REFERENCE = Path(__file__).resolve().parents[2] / "imitgp" / "program" / "controllers" / "reference-flow-balance.json"
 FORWARD_WINDOW = Window(0.1, 0.4, 0.5, 0.9, "+", 0.05)
 YAW_WINDOWS = (Window(0.0, 0.4, 0.25, 0.85, "-", -8.0), Window(0.45, 0.2, 0.3, 0.0, "+", 1.0))
 FORWARD_WIC = "command/directMove/0_add/1_windowsIntegralCompute"

@@ -21,7 +21,7 @@ import itertools
 import cv2
 from rerun.chunk import RrdReader
 
-from imitgp.errors import DatasetError, RecipeError
+from imitgp.errors import DatasetError, RunError
 from imitgp.evolve.run import evolve
 from imitgp.program.tree import Program
 from imitgp.view import _plots
@@ -92,12 +92,12 @@ def test_fronts_never_get_worse(run_dir):
 
 
 def test_not_a_run_directory_is_a_one_line_recipe_error(tmp_path):
-    with pytest.raises(RecipeError, match="not a run directory"):
+    with pytest.raises(RunError, match="not a run directory"):
         load_run(tmp_path)
-    with pytest.raises(RecipeError, match="no such run directory"):
+    with pytest.raises(RunError, match="no such run directory"):
         load_run(tmp_path / "missing")
     (tmp_path / "history.parquet").write_text("not parquet")
-    with pytest.raises(RecipeError, match="history") as error:
+    with pytest.raises(RunError, match="history") as error:
         write_report(tmp_path)
     assert "\n" not in str(error.value)
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from imitgp.data.camera import Camera
-from imitgp.program.types import Kind
-from imitgp.vision import all_primitives
-from imitgp.vision.registry import FrameContext
+from imitgp.kinds import Kind
+import imitgp.vision  # noqa: F401  (registers the built-in primitives)
+from imitgp.registry import primitives as all_primitives
+from imitgp.registry import FrameContext
 
 SHAPE = (24, 40)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imitgp.program.types import Window, WindowPairs
+from imitgp.kinds import Window, WindowPairs
 from imitgp.vision.integral import window_bounds
-from imitgp.vision.registry import get
+from imitgp.registry import get
 
 
 def test_window_integral_matches_a_direct_mean_of_the_pixels():

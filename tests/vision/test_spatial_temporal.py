@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from imitgp.vision.registry import get
+import imitgp.vision  # noqa: F401  (registers the built-in primitives)
+from imitgp.registry import get
 
 
 @pytest.fixture

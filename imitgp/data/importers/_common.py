@@ -8,6 +8,7 @@ module checks them, plans the clips and writes one standard dataset file.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -142,6 +143,9 @@ def plan_clips(times: np.ndarray, plan: ClipPlan, *, commanded_from: int | None 
                 raise ImportSourceError(f"clip range {start_s}-{end_s} s ends before it starts")
             start, end = t0 + int(round(start_s * 1e9)), t0 + int(round(end_s * 1e9))
             start = max(start, int(times[0]))  # not before the first command
+            if end > int(times[-1]) + period:
+                raise ImportSourceError(f"clip range {start_s:g}:{end_s:g} s ends after the recording (it lasts "
+                                        f"{(int(times[-1]) + period - t0) / 1e9:.2f} s)")
             if np.count_nonzero((times >= start) & (times < end)) == 0:
                 raise ImportSourceError(f"clip range {start_s}-{end_s} s holds no commanded frame (the "
                                         f"recording lasts {(int(times[-1]) - t0) / 1e9:.2f} s)")
@@ -159,7 +163,18 @@ def plan_clips(times: np.ndarray, plan: ClipPlan, *, commanded_from: int | None 
             names.extend(f"{plan.prefix}{segment:03d}/{k:03d}" for k in range(len(pieces)))
     if not plan.segments or plan.ranges is not None:
         names = [f"{plan.prefix}{k:03d}" for k in range(len(clips))]
-    return [(name, s, e) for name, (s, e) in zip(names, clips)]
+    planned = [(name, s, e) for name, (s, e) in zip(names, clips)]
+    if plan.ranges is None and len(planned) > 1:  # a clip of one frame has no motion, no flow
+        kept = [c for c in planned if np.count_nonzero((times >= c[1]) & (times < c[2])) >= 2]
+        if not kept:
+            raise ImportSourceError(f"every one of the {len(planned)} clips holds one frame: the gap "
+                                    f"({plan.gap_s} s) is shorter than the time between frames "
+                                    f"({period / 1e9:.3g} s)")
+        if len(kept) < len(planned):
+            warnings.warn(f"{len(planned) - len(kept)} clip(s) of one frame left out (pauses longer than the "
+                          f"gap, {plan.gap_s} s, split the recording there)", stacklevel=2)
+        planned = kept
+    return planned
 
 
 def check_coverage(source: str, frame_times: np.ndarray, command_times: np.ndarray) -> None:

@@ -43,7 +43,7 @@ from imitgp.data.importers._common import (
 from imitgp.data.reader import DatasetWarning
 from imitgp.errors import ImportSourceError
 
-__all__ = ["DEFAULT_BAG_HFOV_DEG", "import_bag", "read_bag_commands"]
+__all__ = ["DEFAULT_BAG_HFOV_DEG", "DEFAULT_PLAN", "import_bag", "read_bag_commands"]
 
 # Horizontal field of view assumed when a bag has no usable CameraInfo and none is given.
 DEFAULT_BAG_HFOV_DEG = 60.0
@@ -51,7 +51,7 @@ DEFAULT_BAG_HFOV_DEG = 60.0
 _ROS1_MAGIC = b"#ROSBAG V2.0"
 _ROS2_STORAGE = (".db3", ".mcap")
 _BAG_ERRORS = (AnyReaderError, Ros1ReaderError, Ros2ReaderError)
-_ONE_CLIP = ClipPlan()  # frozen: safe as a shared default
+DEFAULT_PLAN = ClipPlan(gap_s=1.0)  # a pause over 1 s starts a new clip (frozen: a safe shared default)
 
 
 @dataclass(frozen=True)
@@ -253,7 +253,7 @@ def import_bag(
     size: tuple[int, int] | None = DEFAULT_SIZE,
     hfov_deg: float | None = None,
     allow_no_commands: bool = False,
-    plan: ClipPlan = _ONE_CLIP,
+    plan: ClipPlan = DEFAULT_PLAN,
     image_format: Literal["raw", "png"] = "raw",
     progress: Progress | None = None,
 ) -> ImportSummary:
@@ -376,7 +376,8 @@ def _open_bag(path: Path) -> Iterator[tuple[AnyReader, str]]:
         reader = AnyReader([target], default_typestore=get_typestore(store))
         reader.open()
     except (*_BAG_ERRORS, FileNotFoundError) as bad:
-        raise ImportSourceError(f"{path}: not a readable {kind} bag ({bad})") from None
+        first = str(bad).strip().splitlines()[0] if str(bad).strip() else type(bad).__name__
+        raise ImportSourceError(f"{path}: not a readable {kind} bag ({first.rstrip(':')})") from None
     try:
         yield reader, kind
     finally:

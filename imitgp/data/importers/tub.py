@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +35,7 @@ from imitgp.data.importers._common import (
 )
 from imitgp.errors import ImportSourceError
 
-__all__ = ["DEFAULT_TUB_HFOV_DEG", "import_tub", "tub_command"]
+__all__ = ["DEFAULT_PLAN", "DEFAULT_TUB_HFOV_DEG", "import_tub", "tub_command"]
 
 # Horizontal field of view assumed for Donkeycar's stock wide-angle camera.
 DEFAULT_TUB_HFOV_DEG = 120.0
@@ -46,7 +47,7 @@ _THROTTLE = "user/throttle"
 _TIMESTAMP = "_timestamp_ms"
 _INDEX = "_index"
 _DEFAULT_IMAGE_KEY = "cam/image_array"
-_SPLIT_AT_PAUSES = ClipPlan(gap_s=0.5, prefix="seg-", segments=True)  # frozen: a safe shared default
+DEFAULT_PLAN = ClipPlan(gap_s=0.5, prefix="seg-", segments=True)  # frozen: a safe shared default
 
 
 @dataclass(frozen=True)
@@ -155,29 +156,75 @@ def _read_records(folder: Path, image_key: str, catalogs: Sequence[Path],
                 where=where,
             ))
     records.sort(key=lambda r: (r.t_ns, r.index))
-    return records
+    unique = [r for k, r in enumerate(records) if k == 0 or r.t_ns != records[k - 1].t_ns]
+    if len(unique) < len(records):
+        warnings.warn(f"{folder}: {len(records) - len(unique)} record(s) share their timestamp with the one "
+                      "before; the first of each is kept", stacklevel=2)
+    return unique
+
+
+_JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+
+
+def _image_problem(record: _Record) -> tuple[np.ndarray | None, str]:
+    """The image's gray pixels, or None and why not (missing, empty, cut short, undecodable)."""
+    try:
+        data = np.fromfile(record.image, np.uint8)
+    except OSError as error:
+        return None, f"cannot be read ({error.strerror})"
+    if not data.size:
+        return None, "is empty"
+    head = data[:2].tobytes()
+    if head == _JPEG_START and _JPEG_END not in data[-64:].tobytes():
+        return None, "is cut short (no JPEG end marker)"  # libjpeg would decode half of it
+    # cv2.imdecode of the bytes: cv2.imread silently mishandles some non-ASCII paths.
+    gray = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+    return (gray, "") if gray is not None else (None, "does not decode")
 
 
 def _load_gray(record: _Record) -> np.ndarray:
-    # cv2.imdecode of the bytes: cv2.imread silently mishandles some non-ASCII paths.
-    data = np.fromfile(record.image, np.uint8)
-    gray = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
+    gray, why = _image_problem(record)
     if gray is None:
-        raise ImportSourceError(f"{record.where}: image file {record.image} does not decode")
+        raise ImportSourceError(f"{record.where}: image file {record.image} {why}")
     return gray
 
 
 def _frames(records: Sequence[_Record], first: np.ndarray,
             size: tuple[int, int] | None) -> Iterator[tuple[int, np.ndarray]]:
-    """Decoded frames, one at a time, all of the first one's size unless resized."""
+    """Decoded frames, one at a time, all of the first one's size unless resized.
+
+    A damaged image (cut short, undecodable) is skipped, with one warning at the end
+    naming the first and counting them: its command stays, so the frame before it holds.
+    """
     native = first.shape
+    skipped: list[str] = []
     for k, record in enumerate(records):
-        gray = first if k == 0 else _load_gray(record)
+        if k == 0:
+            gray = first
+        else:
+            gray, why = _image_problem(record)
+            if gray is None:
+                skipped.append(f"{record.image.name} {why}")
+                continue
         if size is None and gray.shape != native:
             raise ImportSourceError(
                 f"{record.where}: image {record.image.name} is {gray.shape[1]}x{gray.shape[0]} but "
                 f"earlier ones are {native[1]}x{native[0]}; pass size= (--size) to resize them all")
         yield record.t_ns, fit_frame(gray, size)
+    if skipped:
+        warnings.warn(f"{len(skipped)} damaged image(s) skipped (first: {skipped[0]})", stacklevel=2)
+
+
+def _first_image(records: list[_Record]) -> tuple[list[_Record], np.ndarray]:
+    """The records from the first whose image decodes, and that image."""
+    for k, record in enumerate(records):
+        gray, _ = _image_problem(record)
+        if gray is not None:
+            if k:
+                warnings.warn(f"{k} damaged image(s) at the start skipped (first: {records[0].image.name})",
+                              stacklevel=2)
+            return records[k:], gray
+    raise ImportSourceError(f"{records[0].where}: no image of the tub decodes (first: {records[0].image})")
 
 
 def _locate(path: Path) -> Path:
@@ -231,7 +278,7 @@ def import_tub(
     invert_angle: bool = False,
     size: tuple[int, int] | None = None,
     hfov_deg: float = DEFAULT_TUB_HFOV_DEG,
-    plan: ClipPlan = _SPLIT_AT_PAUSES,
+    plan: ClipPlan = DEFAULT_PLAN,
     image_format: Literal["raw", "png"] = "raw",
     progress: Progress | None = None,
 ) -> ImportSummary:
@@ -310,7 +357,7 @@ def import_tub(
                               max_forward_mps=max_forward_mps, invert_angle=invert_angle))
         for r in records
     ]
-    first = _load_gray(records[0])
+    records, first = _first_image(records)
     height, width = first.shape
     camera = Camera.from_hfov(width, height, float(hfov_deg))
     if size is not None:

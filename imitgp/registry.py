@@ -1,5 +1,11 @@
 """The registry of primitives: one decorated function per primitive.
 
+The bottom layer with :mod:`imitgp.kinds` (DESIGN.md "Layout"): every layer names
+primitives through here, and this module imports nothing of imitgp but the kinds.
+The built-in primitives register themselves when :mod:`imitgp.vision` is imported
+(:mod:`imitgp.program` does that for every user of programs); :func:`primitives`
+hands out a read-only view of the table.
+
 ``@primitive`` reads a function's signature: positional arguments annotated with
 :data:`Image`, :data:`Flow`, :data:`Real` or :data:`Bool` are its typed inputs;
 keyword-only arguments annotated ``Annotated[type, <Param>]`` are its parameters
@@ -28,16 +34,16 @@ from __future__ import annotations
 import inspect
 import typing
 from collections.abc import Callable, Mapping
+import dataclasses
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Annotated, Any, Literal
 
 import numpy as np
 
-from imitgp.program.types import Kind, Param
+from imitgp.kinds import Kind, Param
 
 __all__ = [
-    "REGISTRY",
     "Bool",
     "Command",
     "Flow",
@@ -47,7 +53,9 @@ __all__ = [
     "Primitive",
     "Real",
     "get",
+    "known",
     "primitive",
+    "primitives",
 ]
 
 Image = Annotated[np.ndarray, Kind.IMAGE]
@@ -158,6 +166,13 @@ class Primitive:
     extension: bool = False  # beyond the paper: only in grammars that opt in
     per_frame: bool = field(default=False)
     linear: Linear | None = None  # linear in some parameters (least-squares fitting)
+    reads: frozenset[str] = frozenset()  # the FrameContext fields a terminal reads (e.g. "filtered")
+    integrates_windows: bool = False  # a window integral: its input is what a detection tree filters
+
+    @property
+    def reads_filtered(self) -> bool:
+        """Whether it reads the detection tree's filtered image (the restricted structure only)."""
+        return "filtered" in self.reads
 
     @property
     def summary(self) -> str:
@@ -181,7 +196,8 @@ class Primitive:
         return {name: spec.sample(rng) for name, spec in self.params.items()}
 
 
-REGISTRY: dict[str, Primitive] = {}
+_REGISTRY: dict[str, Primitive] = {}
+_CONTEXT_FIELDS = frozenset(f.name for f in dataclasses.fields(FrameContext)) - {"size"}
 
 
 def _kind_of(annotation: Any) -> Kind | None:
@@ -201,7 +217,8 @@ def _param_of(annotation: Any) -> Param | None:
 
 
 def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", name: str | None = None,
-              extension: bool = False, linear: Linear | None = None) -> Callable[[Callable], Callable]:
+              extension: bool = False, linear: Linear | None = None, reads: tuple[str, ...] = (),
+              integrates_windows: bool = False) -> Callable[[Callable], Callable]:
     """Register a function as a primitive (see the module docstring for the rules).
 
     Parameters
@@ -219,7 +236,16 @@ def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", n
         True for primitives beyond the paper (grammars opt in).
     linear : Linear, optional
         How the output is linear in some parameters (``map`` primitives of one input).
+    reads : tuple of str
+        The :class:`FrameContext` fields a terminal reads (``"image"``, ``"filtered"``,
+        ``"target_distance"``...): what structures, generation and viewers ask of it.
+    integrates_windows : bool
+        A window integral (formula 1): a detection tree's first one says which image
+        the tree filtered (``previouslyFilteredImage`` of the restricted structure).
     """
+    unknown = set(reads) - _CONTEXT_FIELDS
+    if unknown:
+        raise ValueError(f"reads: unknown context field {sorted(unknown)[0]!r} (fields: {', '.join(sorted(_CONTEXT_FIELDS))})")
 
     def register(fn: Callable) -> Callable:
         hints = typing.get_type_hints(fn, include_extras=True)
@@ -248,16 +274,17 @@ def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", n
         if mode == "pair" and len(inputs) != 1:
             raise TypeError(f"{fn.__name__}: a pair primitive takes (previous, current)")
         primitive_name = name or fn.__name__
-        if primitive_name in REGISTRY:
+        if primitive_name in _REGISTRY:
             raise ValueError(f"primitive {primitive_name!r} is registered twice")
         if linear is not None and (mode != "map" or len(inputs) != 1 or returns is not Kind.REAL):
             raise TypeError(f"{fn.__name__}: a linear primitive is a map of one input to REAL")
         per_frame = any(k in (Kind.IMAGE, Kind.FLOW) for k in inputs) or returns in (Kind.IMAGE, Kind.FLOW)
-        REGISTRY[primitive_name] = Primitive(
+        _REGISTRY[primitive_name] = Primitive(
             name=primitive_name, returns=returns, inputs=tuple(inputs),
             params=MappingProxyType(params), symbol=symbol or returns.value, mode=mode, fn=fn,
             doc=inspect.getdoc(fn) or "", wants_ctx=wants_ctx, extension=extension,
-            per_frame=per_frame and mode != "terminal", linear=linear,
+            per_frame=per_frame and mode != "terminal", linear=linear, reads=frozenset(reads),
+            integrates_windows=integrates_windows,
         )
         return fn
 
@@ -265,14 +292,19 @@ def primitive(*, returns: Kind, symbol: str | None = None, mode: Mode = "map", n
 
 
 def get(name: str) -> Primitive:
-    """The primitive called ``name``; KeyError naming the known ones otherwise."""
-    _load_builtin()
+    """The primitive called ``name``; KeyError naming it otherwise."""
     try:
-        return REGISTRY[name]
+        return _REGISTRY[name]
     except KeyError:
         raise KeyError(f"unknown primitive {name!r}") from None
 
 
-def _load_builtin() -> None:
-    """Import the modules that register the built-in primitives (once; cheap after)."""
-    import imitgp.vision.primitives  # noqa: F401
+def known(name: str) -> bool:
+    """Whether a primitive called ``name`` is registered."""
+    return name in _REGISTRY
+
+
+def primitives() -> Mapping[str, Primitive]:
+    """Every registered primitive by name: a read-only view (import :mod:`imitgp.vision` for
+    the built-in ones)."""
+    return MappingProxyType(_REGISTRY)

@@ -63,6 +63,7 @@ class Param:
         return value
 
     def from_json(self, value: Any) -> Any:
+        """The value from its JSON form; ValueError (a short phrase) when it cannot be one."""
         return value
 
     def describe(self) -> str:  # pragma: no cover - abstract
@@ -254,11 +255,17 @@ class WindowPairs(Param):
     def from_json(self, value: Any) -> Any:
         if not isinstance(value, list):
             return value  # check() explains
-        try:
-            return tuple(Window(float(w["x1"]), float(w["x2"]), float(w["y1"]), float(w["y2"]),
-                                str(w["sign"]), float(w["alpha"])) for w in value)
-        except (KeyError, TypeError, ValueError):
-            return "malformed"
+        pairs = []
+        for i, w in enumerate(value):
+            try:
+                pairs.append(Window(float(w["x1"]), float(w["x2"]), float(w["y1"]), float(w["y2"]),
+                                    str(w["sign"]), float(w["alpha"])))
+            except KeyError as missing:
+                raise ValueError(f"pair {i} lacks {missing}") from None
+            except (TypeError, ValueError):
+                raise ValueError(f"pair {i} must be an object of numbers x1, x2, y1, y2, alpha and a sign, "
+                                 f"got {w!r}"[:160]) from None
+        return tuple(pairs)
 
     def describe(self) -> str:
         return f"1 + Poisson({self.mean_extra:g}) window pairs (at most {self.max_pairs})"
