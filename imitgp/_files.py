@@ -93,6 +93,12 @@ def atomic_write(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
             file.flush()
             os.fsync(file.fileno())
         os.replace(partial, path)
+    except OSError as error:
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        if error.filename is None or str(error.filename) == str(partial):  # name the user's file
+            raise OSError(error.errno, error.strerror or str(error), str(path)) from None
+        raise
     except BaseException:
         with contextlib.suppress(OSError):
             partial.unlink()
@@ -116,6 +122,12 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[Path], object], 
     try:
         write(partial)
         os.replace(partial, path)
+    except OSError as error:
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        if error.filename is None or str(error.filename) == str(partial):  # name the user's file
+            raise OSError(error.errno, error.strerror or str(error), str(path)) from None
+        raise
     except BaseException:
         with contextlib.suppress(OSError):
             partial.unlink()

@@ -75,8 +75,20 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM (a scheduler, ``kill``): unwinds like Ctrl-C, so partial outputs are removed."""
 
 
+_TERMINATED: list[bool] = []  # set by SIGTERM: typer returns 130 for any interrupt
+
+
 def _terminate(signum, frame) -> None:
+    _TERMINATED.append(True)
     raise Terminated()
+
+
+def _interrupted() -> None:
+    if _TERMINATED:
+        print("imitgp: interrupted (SIGTERM); partial outputs removed", file=sys.stderr)
+        sys.exit(143)
+    print("imitgp: interrupted; partial outputs removed", file=sys.stderr)
+    sys.exit(130)
 
 
 def main() -> None:
@@ -107,12 +119,8 @@ def main() -> None:
         message = " ".join(error.format_message().split())
         print(f"imitgp: error: {message}{hint}", file=sys.stderr)
         sys.exit(getattr(error, "exit_code", 2))
-    except Terminated:
-        print("imitgp: interrupted (SIGTERM); partial outputs removed", file=sys.stderr)
-        sys.exit(143)
-    except (KeyboardInterrupt, typer.Abort):
-        print("imitgp: interrupted; partial outputs removed", file=sys.stderr)
-        sys.exit(130)
+    except (KeyboardInterrupt, typer.Abort):  # outside the command (typer returns 130 inside)
+        _interrupted()
     except OSError as error:  # a full disk, a permission, a folder that is a file: name the path
         if debug:
             raise
@@ -129,6 +137,8 @@ def main() -> None:
         print(f"imitgp: internal error: {type(error).__name__}: {error} "
               "(run with IMITGP_DEBUG=1 for the traceback, and please report it)", file=sys.stderr)
         sys.exit(1)
+    if code == 130:  # typer's answer to an interrupt in a command, which unwound it already
+        _interrupted()
     sys.exit(code if isinstance(code, int) else 0)
 
 

@@ -477,19 +477,43 @@ def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> No
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise RunError(f"{stored}: unreadable ({error})") from None
     current = json.loads(json.dumps(_resolved_data(recipe)))
+    previous = run_dir / "run.json"
+    recorded_info = rundir.read_json(previous) if previous.is_file() else {}
+    old_recipe = recorded_info.get("recipe") if isinstance(recorded_info.get("recipe"), str) else None
+    # the project moved or copied with its run (the files stay beside the recipe): the same run
+    _relative_paths(before, Path(old_recipe).parent if old_recipe else stored.parent)
+    _relative_paths(current, recipe.path.parent)
     for data in (before, current):  # where evaluations run does not change the run
         data.pop("executor", None)
         data.get("output", {}).pop("dir", None)
     if before != current:
         raise RunError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
                           "resume with the same ones (and the same --seed and --set)")
-    previous = run_dir / "run.json"
-    if previous.is_file():
-        recorded = rundir.read_json(previous).get("datasets") or {}
+    recorded = recorded_info.get("datasets") or {}
+    if isinstance(recorded, dict) and recorded:
+        known = set(recorded.values())
         for path, fingerprint in datasets.items():
-            if recorded.get(path) not in (None, fingerprint):
+            if fingerprint not in known:
                 raise RunError(f"{run_dir}: the dataset {path} changed since the run started; "
-                                  "its objectives would not compare")
+                               "its objectives would not compare")
+
+
+def _relative_paths(data: dict, base: Path) -> None:
+    """The file paths of resolved recipe ``data`` made relative to ``base`` (its folder), in place."""
+    def relative(value):
+        return os.path.relpath(value, base) if isinstance(value, str) and os.path.isabs(value) else value
+
+    if isinstance(data.get("dataset"), dict):
+        data["dataset"]["path"] = relative(data["dataset"].get("path"))
+    for phase in data.get("phases") or []:
+        if isinstance(phase, dict) and phase.get("path"):
+            phase["path"] = relative(phase["path"])
+    structure = data.get("structure")
+    if isinstance(structure, dict):
+        for key in ("grammar", "detection_grammar"):
+            structure[key] = relative(structure.get(key))
+        if isinstance(structure.get("seeds"), list):
+            structure["seeds"] = [relative(seed) for seed in structure["seeds"]]
 
 
 def _run_info(plan: Plan, recipe: Recipe, datasets: dict[str, str]) -> dict:

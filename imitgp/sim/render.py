@@ -200,11 +200,14 @@ def _write(path: str | Path, img: np.ndarray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
 
     def write(target: Path) -> None:
+        # encoded in memory, written by Python: a full disk is an OSError naming the file,
+        # not libpng's message on stderr
         try:
-            written = cv2.imwrite(str(target), img)
+            encoded, data = cv2.imencode(path.suffix.lower(), img)
         except cv2.error:
-            written = False
-        if not written or not target.is_file():
-            raise OSError(28, "the image could not be written (no space left on device?)", str(path))
+            encoded = False
+        if not encoded:
+            raise WorldError(f"{path}: OpenCV could not encode the image")
+        target.write_bytes(data.tobytes())
 
     atomic_write_with(path, write, keep_suffix=True)

@@ -151,16 +151,16 @@ def _recipe(**tables: dict) -> Callable[[Path], None]:
 
 def _deep_program(levels: int) -> Callable[[Path], None]:
     def setup(ws: Path) -> None:
-        tree: dict = {"op": "videoImage"}
-        for _ in range(levels):
-            tree = {"op": "gaussian", "params": {"sigma": 1.0}, "children": [tree]}
+        # written as text: json.dumps itself recurses too deep past ~1000 levels
+        image = '{"op": "gaussian", "params": {"sigma": 1.0}, "children": [' * levels
+        image += '{"op": "videoImage"}' + "]}" * levels
         command = {"op": "directMove", "children": [
             {"op": "windowsIntegralCompute", "params": {"alpha0": 0.0, "windows": [
-                {"x1": 0.1, "x2": 0.4, "y1": 0.1, "y2": 0.9, "sign": "-", "alpha": 1.0}]}, "children": [tree]},
+                {"x1": 0.1, "x2": 0.4, "y1": 0.1, "y2": 0.9, "sign": "-", "alpha": 1.0}]}, "children": ["IMAGE"]},
             {"op": "scalarConstant", "params": {"value": 10.0}}]}
         program = {"format": "imitgp-program", "format_version": 1, "structure": "command",
                    "trees": {"command": command}}
-        (ws / "deep.json").write_text(json.dumps(program))
+        (ws / "deep.json").write_text(json.dumps(program).replace('"IMAGE"', image))
     return setup
 
 
@@ -263,7 +263,7 @@ CASES: dict[str, Case] = {
     "render-view-over-a-file": Case(["sim", "render", "corridor", "--view", "keep.png", "--course", "c01"],
                                     says="use --force"),
     "record-over-its-video": Case(["record", "--from-video", "v.avi", "--commands", "v.csv", "-o", "v.avi"],
-                                  says="exists"),
+                                  says="is the video being read"),
     "record-over-a-dataset": Case(["record", "--sim", "corridor", "--expert", "--clips", "1", "-o", "data.mcap"],
                                   says="use --force"),
     "history-csv-over-a-file": Case(["history", "run", "--csv", "keep.csv"], says="use --force"),
@@ -302,7 +302,7 @@ CASES: dict[str, Case] = {
                           setup=_write("bad.csv", "time_s,forward_mps,yaw_radps\n0,nan,0\n1,0.3,0\n"),
                           says="forward_mps"),
     "video-shorter-than-announced": Case(["record", "--from-video", "v.avi", "--commands", "v.csv", "-o", "o.mcap"],
-                                         setup=_truncate("v.avi", 0.5), code=0, says="warning: decoded"),
+                                         setup=_truncate("v.avi", 0.5), code=0, says="frames the container announces"),
     "clip-range-past-the-end": Case(["record", "--from-video", "v.avi", "--commands", "v.csv", "--clip-ranges",
                                      "0:100", "-o", "o.mcap"], says="100"),
     "clip-range-reversed": Case(["record", "--from-video", "v.avi", "--commands", "v.csv", "--clip-ranges",
@@ -398,9 +398,9 @@ CASES: dict[str, Case] = {
                                          setup=lambda ws: (ws / "nan.json").write_text(json.dumps({
                                              "format": "imitgp-program", "format_version": 1, "structure": "command",
                                              "trees": {"command": {"op": "directMove", "children": [
-                                                 {"op": "divide", "children": [
-                                                     {"op": "scalarConstant", "params": {"value": 1.0}},
-                                                     {"op": "scalarConstant", "params": {"value": 0.0}}]},
+                                                 {"op": "multiply", "children": [  # overflows to inf
+                                                     {"op": "scalarConstant", "params": {"value": 1e300}},
+                                                     {"op": "scalarConstant", "params": {"value": 1e300}}]},
                                                  {"op": "scalarConstant", "params": {"value": 0.0}}]}}}))),
 }
 
@@ -478,14 +478,18 @@ def test_a_full_disk_leaves_no_partial_file(ws, name):
 def test_record_stopped_by_a_signal_says_so_and_leaves_nothing(ws, signum, code):
     process = subprocess.Popen([sys.executable, "-m", "imitgp", "record", "--sim", "corridor", "--expert",
                                 "--clips", "20", "--seconds", "5", "-o", "long.mcap"], cwd=ws,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True,
+                               # as from a terminal: a shell's background job would ignore SIGINT
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 60
     while not list(ws.glob("*.part")):
         assert time.time() < deadline and process.poll() is None, "the recording did not start"
         time.sleep(0.05)
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=30)
-    assert process.returncode == code, stderr
+    # a shell shows 128 + the signal either way: Python may end itself by the signal after
+    # the exit (a KeyboardInterrupt it judged unhandled), which is what shells expect too
+    assert process.returncode in (code, -signum), stderr
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in stderr, stderr
     assert not list(ws.glob("long.mcap*"))
