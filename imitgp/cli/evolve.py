@@ -130,14 +130,19 @@ def summary(best: dict, run_info: dict, run_dir: Path) -> str:
     folds = learning.get("folds", 0) if imitation and (learning.get("coefficients") or learning.get("scaling")) else 0
     rows = [("train", "evolved" + ("*" if folds >= 2 else ""), objectives)]
     rows += [("train", name, scores) for name, scores in (baselines.get("train") or {}).items()]
+    chosen_on_validation = (best.get("provenance") or {}).get("selected_on") == "validation"
     for which in ("validation", "test"):
         if objectives.get(which):
-            rows.append((which, "evolved", objectives[which]))
+            mark = "+" if which == "validation" and chosen_on_validation else ""
+            rows.append((which, "evolved" + mark, objectives[which]))
             rows += [(which, name, scores) for name, scores in (baselines.get(which) or {}).items()]
     where = f"rotation {phase.get('rotation', '?')}" if imitation else f"world {phase.get('train', {}).get('world')}"
     lines = [f"done: {run_dir}/best.json ({objectives['size']} nodes; {where})", score_table(rows, columns)]
     if folds >= 2:
         lines.append(f"* out of fold: each training clip predicted by the fit on the others ({folds} folds)")
+    if chosen_on_validation and objectives.get("validation"):
+        lines.append("+ best.json was chosen among the front on these clips (select_on); a test set is the "
+                     "unbiased estimate")
     driven = objectives.get("test_world")
     if driven:
         courses = driven.get("courses") or []

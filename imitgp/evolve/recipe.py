@@ -97,6 +97,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "select": Key(_STR, "", "best.json: the front member with the lowest of this objective of the last "
                                 "phase (Y, F; G, C) or of their sum (sum); default: the evaluation's own "
                                 "(imitation Y, goal reaching G)."),
+        "select_on": Key(_STR, "train", "best.json: the front member chosen by its scores on the training "
+                                        "clips, or on the validation clips (when the run has them; its "
+                                        "validation scores are then optimistic).",
+                         choices=("train", "validation")),
         "early_stopping": Key(_INT, 0, "Stop when the front's best validation score has not improved "
                                        "for this many generations (0: never).", minimum=0),
     },

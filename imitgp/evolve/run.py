@@ -377,7 +377,19 @@ def _criterion(plan: Plan, phase: PhasePlan) -> Callable[[np.ndarray], float]:
     return lambda v: float(v[column])
 
 
-def _select(front: list[tuple[Program, np.ndarray]], key) -> tuple[Program, np.ndarray]:
+def _select(front: list[tuple[Program, np.ndarray]], key, validation: dict | None = None,
+            count: int = 0) -> tuple[Program, np.ndarray]:
+    """The front member with the lowest criterion ``key``: on its validation scores when
+    ``validation`` (hash -> scores, the first ``count`` the objectives) is given, training
+    ones breaking ties; on its training scores otherwise. A member that failed on the
+    validation clips (NaN) is chosen last."""
+    def on_validation(item) -> float:
+        scores = validation.get(item[0].hash) if validation else None
+        value = key(np.asarray(scores[:count], float)) if scores is not None else math.inf
+        return value if math.isfinite(value) else math.inf
+
+    if validation:
+        return min(front, key=lambda item: (on_validation(item), key(item[1]), item[0].size, item[0].hash))
     return min(front, key=lambda item: (key(item[1]), item[0].size, item[0].hash))
 
 
@@ -649,12 +661,7 @@ def _validate(ctx: _Context, state) -> None:
     if "validation" not in phase.specs:
         return
     front = engine.front_of(state)
-    todo = [p for p, _ in front if p.hash not in ctx.validation]
-    scores = ctx.executor.evaluate(todo, phase.key("validation")) if todo else []
-    for program, result in zip(todo, scores):
-        ctx.validation[program.hash] = [result.objectives[n] for n in phase.objectives] + \
-            [result.details.get(d, math.nan) for d in phase.details]
-        ctx.history.add(state.generation, -1, phase.index, "validation", program, result, 0)
+    _validate_front(ctx, state, front)
     key = _criterion(plan, phase)
     candidates = [key(np.asarray(ctx.validation[p.hash][:len(phase.objectives)])) for p, _ in front]
     best = min((c for c in candidates if math.isfinite(c)), default=math.inf)  # NaN: failed on validation
@@ -662,6 +669,17 @@ def _validate(ctx: _Context, state) -> None:
         state.best_validation, state.stale = best, 0
     else:
         state.stale += 1
+
+
+def _validate_front(ctx: _Context, state, front: list) -> None:
+    """Score on the validation clips the members of ``front`` not scored there yet."""
+    phase = ctx.plan.phases[state.phase]
+    todo = [p for p, _ in front if p.hash not in ctx.validation]
+    scores = ctx.executor.evaluate(todo, phase.key("validation")) if todo else []
+    for program, result in zip(todo, scores):
+        ctx.validation[program.hash] = [result.objectives[n] for n in phase.objectives] + \
+            [result.details.get(d, math.nan) for d in phase.details]
+        ctx.history.add(state.generation, -1, phase.index, "validation", program, result, 0)
 
 
 def _save(ctx: _Context, state) -> None:
@@ -725,7 +743,11 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     front = engine.front_of(state)
     if not front:
         raise RunError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
-    best, values = _select(front, _criterion(plan, phase))
+    on_validation = plan.recipe.objectives.select_on == "validation" and "validation" in phase.specs
+    if on_validation:
+        _validate_front(ctx, state, front)  # normally done already, after the last generation
+    best, values = _select(front, _criterion(plan, phase), ctx.validation if on_validation else None,
+                           len(phase.objectives))
     # its details (per-frame RMSEs, courses reached) and per clip or course, on the training set again
     (again,) = ctx.executor.evaluate([best], phase.key("train"), fit=True)
     extra: dict = {d: _finite_or_none(again.details.get(d, math.nan)) for d in phase.details}
@@ -745,6 +767,8 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     if phase.baselines:
         extra["baselines"] = {which: scores for which, scores in phase.baselines.items() if which != "fitted"}
     record = _program_record(ctx, state, best, values, extra)
+    record = record.replace(provenance={**record.provenance,
+                                        "selected_on": "validation" if on_validation else "train"})
     record.save(ctx.run_dir / "best.json")
     return dict(record.objectives)
 

@@ -155,6 +155,12 @@ def _default_select(record: RunRecord) -> str:
     return default(record.last_phase)
 
 
+def _selected_on(record: RunRecord) -> str:
+    """`` on the validation clips`` (or training) as best.json's provenance says; empty for older runs."""
+    where = (record.best.provenance or {}).get("selected_on") if record.best is not None else None
+    return f" on the {where} clips" if where in ("validation", "train") else ""
+
+
 def _failed(record: RunRecord) -> int:
     h = record.history
     failed = np.zeros(len(h["generation"]), bool)
@@ -208,7 +214,8 @@ def _facts(record: RunRecord) -> list[tuple[str, str]]:
                       f"max size {structure.get('max_size', '—')})")),
         ("islands x population", f"{len(record.islands)} x {evolution.get('population', '—')}"),
         ("objectives", ", ".join(record.last_phase.objectives) + (", size" if record.size_objective else "") +
-         f"; best.json by lowest {recipe.get('objectives', {}).get('select') or _default_select(record)}"),
+         f"; best.json by lowest {recipe.get('objectives', {}).get('select') or _default_select(record)}"
+         f"{_selected_on(record)}"),
         ("generations", str(int(record.generations[-1]) if len(record.generations) else 0)),
         ("evaluations", (f"{record.evaluations} (train)"
                         f" + {int((record.history['set'] == VALIDATION).sum())} (validation)")),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -274,3 +276,33 @@ def test_open_closes_the_file_when_it_fails(tmp_path):
         with pytest.raises(DatasetError):
             Dataset.open(path, image_topic="/nope")
         gc.collect()
+
+
+def test_a_file_cut_short_and_damaged_in_a_chunk_gives_no_wrong_pixel(tmp_path):
+    # the recovery path checks CRCs as the indexed path does: damage is an error or a lost
+    # clip, never a changed frame
+    path = tmp_path / "full.mcap"
+    truth = write_clips(path, clips=6, frames=20, chunk_size=32 * 1024)
+    data = bytearray(path.read_bytes())
+    for where in (0.1, 0.3, 0.5):
+        damaged = bytearray(data[: int(len(data) * 0.8)])
+        damaged[int(len(data) * where)] ^= 0xFF
+        target = tmp_path / f"damaged{where}.mcap"
+        target.write_bytes(bytes(damaged))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DatasetWarning)
+                ds = Dataset.open(target)
+        except DatasetError as error:
+            assert str(target) in str(error)
+            continue
+        by_stamp = {int(t): f for name in truth["frames"]
+                    for t, f in zip(truth["stamps"][name], truth["frames"][name])}
+        with ds:  # the clips kept (or one clip "all" when the clip records were lost)
+            for info in ds.clips:
+                try:
+                    clip = ds.clip(info.name)
+                except DatasetError:
+                    continue
+                for stamp, frame in zip(clip.stamps_ns, clip.frames):
+                    np.testing.assert_array_equal(frame, by_stamp[int(stamp)])

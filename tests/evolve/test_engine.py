@@ -107,3 +107,28 @@ def test_binary_tournaments_favour_the_better_ranks():
     # a tournament of two: the better half is chosen about three times as often as the worse
     better = sum(k < 10 for k in chosen)
     assert better / len(chosen) == pytest.approx(0.75, abs=0.08)
+
+
+def test_best_json_is_chosen_on_validation_scores_and_a_failure_there_comes_last():
+    import math
+
+    from imitgp.evolve.run import _select
+    from imitgp.program.grammar import load_grammar
+    from imitgp.program.operators import Limits, generate_program
+
+    grammar = load_grammar("command")
+    rng = np.random.default_rng(5)
+    programs = []
+    while len(programs) < 3:
+        p = generate_program("command", {"command": grammar}, rng, limits=Limits(5, 12))
+        if p.hash not in {q.hash for q in programs}:
+            programs.append(p)
+    front = [(programs[0], np.array([1.0, 10.0])), (programs[1], np.array([1.0, 12.0])),
+             (programs[2], np.array([1.0, 11.0]))]
+    by_y = lambda v: float(v[1])  # noqa: E731
+    assert _select(front, by_y)[0] is programs[0]  # on training scores
+    validation = {programs[0].hash: [1.0, 30.0, 0.1], programs[1].hash: [1.0, 20.0, 0.1],
+                  programs[2].hash: [1.0, math.nan, 0.1]}
+    assert _select(front, by_y, validation, 2)[0] is programs[1]  # lowest validation Y
+    validation[programs[1].hash] = [1.0, math.nan, 0.1]
+    assert _select(front, by_y, validation, 2)[0] is programs[0]  # failures last

@@ -74,6 +74,7 @@ def test_run_directory_holds_what_the_design_says(tmp_path, balance_dataset):
     front = json.loads((run / "front.json").read_text())["programs"]
     assert front and all("size" in p["objectives"] for p in front)
     best = json.loads((run / "best.json").read_text())
+    assert best["provenance"]["selected_on"] == "train"
     assert best["objectives"]["Y"] == min(p["objectives"]["Y"] for p in front)
     assert best["provenance"]["dataset"] == str(balance_dataset)
     checkpoint = json.loads((run / "checkpoint.json").read_text())
@@ -321,3 +322,12 @@ def test_an_imitation_phase_with_a_test_world_drives_best_json_there(tmp_path):
     driven = best["objectives"]["test_world"]
     assert driven["world"] == "corridor" and [c["course"] for c in driven["courses"]] == ["c01", "c06"]
     assert {"G", "C", "reached"} <= set(driven)
+
+
+def test_select_on_validation_chooses_best_json_by_its_validation_score(tmp_path, balance_dataset):
+    recipe = write_recipe(tmp_path, balance_dataset, generations=3)
+    run = evolve(recipe, out=tmp_path / "run", overrides={"objectives": {"select_on": "validation"}})
+    front = json.loads((run / "front.json").read_text())["programs"]
+    best = json.loads((run / "best.json").read_text())
+    assert best["provenance"]["selected_on"] == "validation"
+    assert best["objectives"]["validation"]["Y"] == min(p["objectives"]["validation"]["Y"] for p in front)
