@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import cv2
@@ -11,6 +12,12 @@ import pytest
 from imitgp.data import Camera, DatasetWriter
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def interruptible() -> None:
+    """``preexec_fn`` for a child that a test stops with SIGINT: SIGINT handled as from a
+    terminal (a shell's background job, e.g. a CI step run with ``&``, would ignore it)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def shared_data(*parts: str) -> Path:

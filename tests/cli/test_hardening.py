@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import write_clips, write_commands_csv, write_video
+from tests.conftest import interruptible, write_clips, write_commands_csv, write_video
 
 # -- the workspace -----------------------------------------------------------------------------
 
@@ -478,9 +478,7 @@ def test_a_full_disk_leaves_no_partial_file(ws, name):
 def test_record_stopped_by_a_signal_says_so_and_leaves_nothing(ws, signum, code):
     process = subprocess.Popen([sys.executable, "-m", "imitgp", "record", "--sim", "corridor", "--expert",
                                 "--clips", "20", "--seconds", "5", "-o", "long.mcap"], cwd=ws,
-                               stderr=subprocess.PIPE, text=True,
-                               # as from a terminal: a shell's background job would ignore SIGINT
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                               stderr=subprocess.PIPE, text=True, preexec_fn=interruptible)
     deadline = time.time() + 60
     while not list(ws.glob("*.part")):
         assert time.time() < deadline and process.poll() is None, "the recording did not start"

@@ -20,6 +20,7 @@ from imitgp.evaluate.fitting import FitOptions
 from imitgp.evolve.run import evolve
 from imitgp.program.tree import Program
 from tests.evolve.conftest import write_recipe
+from tests.conftest import interruptible
 
 
 def constant_predictor_y(dataset, names) -> float:
@@ -91,7 +92,7 @@ def test_same_seed_same_front_whatever_the_executor(tmp_path, balance_dataset):
 
 def _cli(*args, **kwargs):
     return subprocess.Popen([sys.executable, "-m", "imitgp", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=interruptible, **kwargs)
 
 
 def _wait_for_generation(run, generation, process, timeout=60.0):

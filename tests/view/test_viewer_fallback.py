@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("rerun")
 
 from imitgp.view import _display as d
-from tests.conftest import write_clips
+from tests.conftest import interruptible, write_clips
 from tests.view.test_rerun_program import REFERENCE
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,7 +66,7 @@ def _serve_until_ctrl_c(args: list[str], env: dict[str, str], web_port: int) -> 
     Returns the exit code and every stderr line.
     """
     process = subprocess.Popen([sys.executable, "-m", "imitgp", *args], cwd=ROOT, env=env, text=True,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=interruptible)
     lines: list[str] = []
     try:
         deadline = time.monotonic() + 90
