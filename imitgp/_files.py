@@ -79,6 +79,25 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 @contextlib.contextmanager
+def _replacing(path: Path, partial: Path) -> Iterator[None]:
+    """The block writes ``partial``; then it replaces ``path``. On any failure ``partial``
+    is removed, and an OSError of the writing names ``path`` (the user's file)."""
+    try:
+        yield
+        os.replace(partial, path)
+    except OSError as error:
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        if error.filename is None or str(error.filename) == str(partial):
+            raise OSError(error.errno, error.strerror or str(error), str(path)) from None
+        raise
+    except BaseException:
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        raise
+
+
+@contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
     """Open a temporary file for ``path``; on a clean exit it replaces ``path``.
 
@@ -87,22 +106,11 @@ def atomic_write(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
     """
     path = Path(path)
     partial = partial_path(path)
-    try:
+    with _replacing(path, partial):
         with open(partial, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as file:
             yield file
             file.flush()
             os.fsync(file.fileno())
-        os.replace(partial, path)
-    except OSError as error:
-        with contextlib.suppress(OSError):
-            partial.unlink()
-        if error.filename is None or str(error.filename) == str(partial):  # name the user's file
-            raise OSError(error.errno, error.strerror or str(error), str(path)) from None
-        raise
-    except BaseException:
-        with contextlib.suppress(OSError):
-            partial.unlink()
-        raise
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
@@ -119,17 +127,6 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[Path], object], 
     temporary is removed on failure."""
     path = Path(path)
     partial = partial_path(path, keep_suffix=keep_suffix)
-    try:
+    with _replacing(path, partial):
         write(partial)
-        os.replace(partial, path)
-    except OSError as error:
-        with contextlib.suppress(OSError):
-            partial.unlink()
-        if error.filename is None or str(error.filename) == str(partial):  # name the user's file
-            raise OSError(error.errno, error.strerror or str(error), str(path)) from None
-        raise
-    except BaseException:
-        with contextlib.suppress(OSError):
-            partial.unlink()
-        raise
     return path

@@ -19,19 +19,6 @@ from imitgp.cli._console import info
 _STDOUT = Path("-")
 
 
-def _history_file(run_dir: Path) -> Path:
-    """``RUN_DIR/history.parquet``, or a one-line error saying what is missing."""
-    from imitgp.errors import RecipeError
-
-    if not run_dir.is_dir():
-        raise RecipeError(f"{run_dir}: no such run directory")
-    path = run_dir / "history.parquet"
-    if not path.is_file():
-        raise RecipeError(f"{run_dir}: not a run directory (no history.parquet); give the --out "
-                          "directory of imitgp evolve")
-    return path
-
-
 def _cell(value: float) -> str:
     return f"{value:.2f}" if math.isfinite(value) else "-"
 
@@ -120,9 +107,9 @@ def history(
       imitgp history runs/corridor --csv - | head
     """
     from imitgp.errors import ImitgpError
-    from imitgp.evolve.rundir import read_history
+    from imitgp.evolve.rundir import history_file, read_history
 
-    path = _history_file(run_dir)
+    path = history_file(run_dir)
     if csv is None:
         print(_summary(run_dir))
         return

@@ -22,6 +22,20 @@ def _cell(value: float) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.4g}"
 
 
+def _close_viewer(recording, serve: bool) -> None:
+    """Flush the recording; when serving, keep the viewer up until Ctrl-C; disconnect."""
+    recording.flush()
+    if serve:
+        import time
+
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+    recording.disconnect()
+
+
 def _open_viewer(program, *, save: Path | None, spawn: bool, serve: bool, web_port: int, grpc_port: int,
                  **options):
     """``open_recording``, where ``--rerun`` serves the web viewer when no viewer window opens.
@@ -133,16 +147,7 @@ def _inspect_course(path: Path, program, world: str, course: str | None, t_max: 
                                     recording_id=f"{program.hash}-{sim.world.name}-{name}")
     log_course(program, run, outputs, sim.world, Camera.from_dict(sim.camera.to_dict()), recording=recording,
                jpeg_quality=jpeg_quality or None)
-    recording.flush()
-    if serve:
-        import time
-
-        try:
-            while True:
-                time.sleep(3600)
-        except KeyboardInterrupt:
-            pass
-    recording.disconnect()
+    _close_viewer(recording, serve)
     if save is not None:
         info(f"wrote {final or save} ({save.stat().st_size / 1e6:.1f} MB, {len(run.frames)} frames of {sim.world.name} "
              f"course {name}: {'reached' if run.reached else 'not reached'}, G {run.G:.1f}, C {run.C:.1f})")
@@ -291,16 +296,7 @@ def _inspect(program: Path, dataset, clip, all_clips, clip_seconds, rotation, re
 
     if viewing:
         log_summary(loaded, scores, errors=errors, title=f"{program.name} on {source.name}", recording=recording)
-        recording.flush()
-        if serve:
-            import time
-
-            try:
-                while True:
-                    time.sleep(3600)
-            except KeyboardInterrupt:
-                pass
-        recording.disconnect()
+        _close_viewer(recording, serve)
         if save is not None:
             info(f"wrote {final or save} ({save.stat().st_size / 1e6:.1f} MB, {first_frame} frames, "
                  f"{len(scores)} clip{'s' if len(scores) != 1 else ''})")

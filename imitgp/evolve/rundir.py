@@ -65,6 +65,7 @@ __all__ = [
     "History",
     "PhaseInfo",
     "RunRecord",
+    "history_file",
     "load_run",
     "read_json",
     "write_json",
@@ -557,6 +558,18 @@ def _phase_infos(info: dict, history: dict[str, np.ndarray]) -> list[PhaseInfo]:
     return [p for p in out if p.last >= p.first] or out[:1]
 
 
+def history_file(run_dir: str | Path) -> Path:
+    """``RUN_DIR/history.parquet``; RunError saying what is missing otherwise."""
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise RunError(f"{path}: no such run directory")
+    history_path = path / "history.parquet"
+    if not history_path.is_file():
+        raise RunError(f"{path}: not a run directory (no history.parquet); give the --out "
+                       "directory of imitgp evolve")
+    return history_path
+
+
 def load_run(run_dir: str | Path) -> RunRecord:
     """Read a run directory (``imitgp evolve --out DIR``).
 
@@ -568,12 +581,7 @@ def load_run(run_dir: str | Path) -> RunRecord:
         ``best.json`` is there but malformed.
     """
     path = Path(run_dir)
-    if not path.is_dir():
-        raise RunError(f"{path}: no such run directory")
-    history_path = path / "history.parquet"
-    if not history_path.is_file():
-        raise RunError(f"{path}: not a run directory (no history.parquet); give the --out "
-                          "directory of imitgp evolve")
+    history_path = history_file(path)
     info = read_json(path / "run.json") if (path / "run.json").is_file() else {}
     recipe: dict = {}
     if (path / "recipe.toml").is_file():

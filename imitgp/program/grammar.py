@@ -291,20 +291,11 @@ def load_grammar(path_or_name: str | os.PathLike) -> Grammar:
     GrammarError
         With the file, line and rule of the first problem.
     """
+    try:
+        text, where = shipped.read_text(path_or_name, "grammar")
+    except ValueError as error:
+        raise GrammarError(str(error)) from None
     path = Path(path_or_name)
-    resource = shipped.grammar(str(path_or_name)) if shipped.is_name(path_or_name) and not path.exists() else None
-    if resource is not None:
-        text, where = resource.read_text(encoding="utf-8"), f"{path_or_name}.toml (shipped)"
-        path = Path(f"{path_or_name}.toml")
-    elif path.is_file():
-        try:
-            text, where = path.read_text(encoding="utf-8"), str(path)
-        except UnicodeDecodeError:
-            raise GrammarError(f"{path}: not a text file (UTF-8 expected)") from None
-        except OSError as error:
-            raise GrammarError(f"{path}: cannot read ({error.strerror})") from None
-    else:
-        raise GrammarError(f"{path_or_name}: no such grammar file (shipped grammars: {', '.join(shipped.grammars())})")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:

@@ -20,7 +20,7 @@ from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
-__all__ = ["controller", "controllers", "grammar", "grammars", "is_name"]
+__all__ = ["controller", "controllers", "grammar", "grammars", "is_name", "read_text"]
 
 _ROOT = resources.files("imitgp.program")
 
@@ -54,3 +54,31 @@ def grammar(name: str) -> Traversable | None:
 def controller(name: str) -> Traversable | None:
     """The shipped controller called ``name`` (a readable resource), or None."""
     return _ROOT / "controllers" / f"{name}.json" if name in controllers() else None
+
+
+_KINDS = {"grammar": ("grammars", ".toml"), "program": ("controllers", ".json")}
+
+
+def read_text(path_or_name: str | os.PathLike, kind: str) -> tuple[str, str]:
+    """The text of the file ``path_or_name``, or of the shipped ``kind`` (``"grammar"`` or
+    ``"program"``) it names, and where it came from (for messages: the path, or
+    ``command.toml (shipped)``).
+
+    Raises
+    ------
+    ValueError
+        One line naming the file: no such file (listing the shipped names), not UTF-8, unreadable.
+    """
+    folder, suffix = _KINDS[kind]
+    path = Path(path_or_name)
+    name = os.fspath(path_or_name)
+    if is_name(name) and not path.exists() and name in _names(folder, suffix):
+        return (_ROOT / folder / f"{name}{suffix}").read_text(encoding="utf-8"), f"{name}{suffix} (shipped)"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such {kind} file (shipped {folder}: {', '.join(_names(folder, suffix))})")
+    try:
+        return path.read_text(encoding="utf-8"), str(path)
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a {kind} (not UTF-8 text)") from None
+    except OSError as error:
+        raise ValueError(f"{path}: cannot read ({error.strerror})") from None

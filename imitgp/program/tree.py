@@ -491,20 +491,10 @@ class Program:
         (one line) when anything is wrong."""
         from imitgp.program import shipped
 
-        path = Path(path)
-        resource = shipped.controller(str(path)) if shipped.is_name(path) and not path.exists() else None
-        if resource is not None:
-            text, where = resource.read_text(encoding="utf-8"), f"{path}.json (shipped)"
-        elif not path.is_file():
-            names = ", ".join(shipped.controllers())
-            raise ProgramError(f"{path}: no such program file (shipped controllers: {names})")
-        else:
-            try:
-                text, where = path.read_text(encoding="utf-8"), str(path)
-            except UnicodeDecodeError:
-                raise ProgramError(f"{path}: not a program (not UTF-8 text)") from None
-            except OSError as error:
-                raise ProgramError(f"{path}: cannot read ({error.strerror})") from None
+        try:
+            text, where = shipped.read_text(path, "program")
+        except ValueError as error:
+            raise ProgramError(str(error)) from None
         try:
             data = json.loads(text, object_pairs_hook=_unique_keys)
         except json.JSONDecodeError as error:
