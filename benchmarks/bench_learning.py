@@ -28,10 +28,12 @@ ROOT = Path(__file__).resolve().parents[1]
 VARIANTS: dict[str, dict[str, dict]] = {
     "paper": {"learning": {"coefficients": False, "scaling": False, "folds": 0}},
     "scaling": {"learning": {"coefficients": False, "scaling": True, "folds": 0}},
-    "scaling+folds": {"learning": {"coefficients": False, "scaling": True, "folds": 8}},
+    "scaling+folds": {"learning": {"coefficients": False, "scaling": True, "folds": 8, "shrinkage": "none"}},
     "coefficients": {"learning": {"coefficients": True, "scaling": False, "folds": 8}},
     "coef+scaling in-sample": {"learning": {"coefficients": True, "scaling": True, "folds": 0}},
-    "default": {},  # coefficients + scaling + out-of-fold scores (the recipe's [learning])
+    "default-noshrink": {"learning": {"shrinkage": "none"}},
+    "default-shrinkmean": {"learning": {"shrinkage": "mean"}},
+    "default": {},  # coefficients + scaling (shrunk) + out-of-fold scores (the recipe's [learning])
     "default+ramped": {"evolution": {"init": "ramped"}},
     "default-parammut": {"evolution": {"parameter_mutation": 0.0}},
 }

@@ -128,12 +128,20 @@ class Linear:
     with_coefficients : callable
         ``with_coefficients(params, intercept, coefficients) -> params`` (the intercept
         clipped to the parameter's range).
+    table : callable, optional
+        ``table(frames) -> array``: a clip's input prepared once (the window integral's
+        integral images), shared by every node of this primitive reading the same input.
+    table_features : callable, optional
+        ``table_features(table, **params) -> float64[T, n]``: the clip's features from
+        :attr:`table`, equal to :attr:`features` frame by frame to the last bit.
     """
 
     features: Callable
     feature_key: Callable
     coefficients: Callable
     with_coefficients: Callable
+    table: Callable | None = None
+    table_features: Callable | None = None
 
     @staticmethod
     def combine(intercept: Any, coefficients: Any, features: np.ndarray) -> Any:

@@ -205,6 +205,9 @@ class _ClipEvaluator:
         self.ctx, self.count, self.keep = ctx, len(ctx.dt), keep
         self.cache, self.clip_key = (None if keep else cache), clip_key
         self.memo: dict[tuple[str, str], Any] = {}  # (hash, context) -> value, for this clip
+        # ("table", input hash, context) of inputs that several linear nodes read: their
+        # tables (integral images) are kept in the memo and computed once
+        self.shared_tables: set = set()
         self.begin()
 
     def begin(self) -> None:
@@ -265,8 +268,13 @@ class _ClipEvaluator:
             started = time.perf_counter()
             image = self._eval(child, paths, f"{where}/0_{child.op}")
             try:
-                features = np.stack([linear.features(image[t], **params) for t in range(self.count)]) \
-                    if self.count else np.zeros((0, len(params.get("windows", ()))))
+                if not self.count:
+                    features = np.zeros((0, len(params.get("windows", ()))))
+                elif linear.table is not None and linear.table_features is not None:
+                    features = linear.table_features(self._table(linear, image, ("table", child.hash, context_key)),
+                                                     **params)
+                else:
+                    features = np.stack([linear.features(image[t], **params) for t in range(self.count)])
             except Exception as error:  # noqa: BLE001 - a failing candidate, not a crash
                 raise _Invalid(f"{where}: {type(error).__name__}: {error}") from None
             if not self.keep and self.cache is not None:
@@ -277,24 +285,53 @@ class _ClipEvaluator:
         self._check(Kind.REAL, value, where)
         return value
 
+    def _table(self, linear: Linear, image: Any, key: tuple) -> Any:
+        """The linear primitive's table of ``image``, from the memo when it is shared."""
+        table = self.memo.get(key)
+        if table is None:
+            table = linear.table(image)
+            if key in self.shared_tables:
+                self.memo[key] = table
+        return table
+
     def _check(self, kind: Kind, value: Any, where: str) -> None:
         if kind in (Kind.REAL, Kind.COMMAND) and not np.isfinite(value).all():
             bad = int(np.flatnonzero(~np.isfinite(np.reshape(value, (self.count, -1))).all(axis=1))[0])
             raise _Invalid(f"{where}: non-finite value on frame {bad}")
 
 
-def _memo_keys(program: Program) -> set[tuple[str, str]]:
-    """The memo keys a program's run uses (features of its linear nodes included)."""
+def _filtered_hash(program: Program) -> str:
+    """The hash of the node making the restricted structure's filtered image ("" if none)."""
     switch = program.shape.switch
     source = filtered_image_node(program.trees[switch]) if switch else None
-    filtered = source.hash if source is not None else ""
+    return source.hash if source is not None else ""
+
+
+def _memo_keys(program: Program) -> set[tuple[str, str]]:
+    """The memo keys a program's run uses (features and tables of its linear nodes included)."""
+    filtered = _filtered_hash(program)
     keys: set[tuple[str, str]] = set()
     for _, current in program.nodes():
         context = filtered if current.reads_filtered else ""
         keys.add((current.hash, context))
         if current.primitive.linear is not None:
             keys.add(("features", current.hash, context))  # type: ignore[arg-type]
+            if current.primitive.linear.table is not None:
+                keys.add(("table", current.children[0].hash, context))  # type: ignore[arg-type]
     return keys
+
+
+def _shared_tables(programs: Sequence[Program]) -> set:
+    """The table keys of inputs that more than one distinct linear node reads."""
+    readers: dict[tuple, set] = {}
+    for program in programs:
+        filtered = _filtered_hash(program)
+        for _, current in program.nodes():
+            linear = current.primitive.linear
+            if linear is not None and linear.table is not None:
+                context = filtered if current.reads_filtered else ""
+                readers.setdefault(("table", current.children[0].hash, context), set()).add(current.hash)
+    return {key for key, nodes in readers.items() if len(nodes) > 1}
 
 
 def run_batched(program: Program, ctx: FrameContext, *, keep: bool = False,
@@ -315,6 +352,7 @@ def run_batched(program: Program, ctx: FrameContext, *, keep: bool = False,
     Never raises for a bad program or bad values: see :class:`BatchedResult`.
     """
     evaluator = _ClipEvaluator(ctx, keep, cache, clip_key)
+    evaluator.shared_tables = _shared_tables([program])
     with np.errstate(all="ignore"):  # overflow and 0/0 become inf/NaN, caught below
         return _run(program, ctx, evaluator, keep, features_of)
 
@@ -334,6 +372,7 @@ def run_programs(programs: Sequence[Program], ctx: FrameContext, *, cache: Subtr
     for mine in keys:
         counts.update(mine)
     evaluator = _ClipEvaluator(ctx, False, cache, clip_key)
+    evaluator.shared_tables = _shared_tables([p for k, p in enumerate(programs) if skip is None or not skip[k]])
     out: list[BatchedResult | None] = []
     with np.errstate(all="ignore"):
         for k, program in enumerate(programs):

@@ -20,6 +20,15 @@ term's alpha_0 (clipped to its range).
 ``slope * output + offset``, the least-squares line on the training frames (a
 constant output gets slope 0 and the mean), stored as the program's ``scaling``.
 
+**Shrinkage** (``shrinkage``, with ``scaling`` and ``folds``; off by default). Each
+output's line is pulled toward the training mean: ``s * (slope * output + offset) +
+(1 - s) * mean``, ``s`` chosen among :data:`SHRINKAGE` from the held-out clips' errors
+(root mean square per clip): ``median``, the least median; ``mean``, the
+one-standard-error rule on their mean. Why: an output whose target is mostly noise (the
+corridor expert's forward speed, 30 cm/s with a wandering hand and a slowdown on a few
+clips) is fitted to what the training clips happen to hold, and a full-amplitude line
+adds that to held-out clips. Measured on the corridor it did not help (docs/learning.md).
+
 **Cross-validated scores** (``folds``). Fitting many coefficients on the
 training clips makes the training score optimistic, and evolution would select
 for that optimism (seen: forward speed fitted to noise, worse than the constant
@@ -45,7 +54,7 @@ import numpy as np
 
 from imitgp.program.tree import OUTPUTS, Node, Program, replace_at
 
-__all__ = ["PENALTIES", "FitOptions", "Fitted", "Term", "fit_program", "linear_terms", "moving_mean",
+__all__ = ["PENALTIES", "SHRINKAGE", "FitOptions", "Fitted", "Term", "fit_program", "linear_terms", "moving_mean",
            "terms_of"]
 
 PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0, math.inf)
@@ -53,6 +62,9 @@ PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0, math.inf)
 mean). With folds, the one used is the largest whose held-out error is within one standard
 error of the least (the "one-standard-error rule", Hastie et al. 2009, sec. 7.10): an output
 is fitted only where that gains consistently across held-out clips."""
+SHRINKAGE = (1.0, 0.75, 0.5, 0.25, 0.0)
+"""Fractions of the linear scaling kept, the rest being the training mean (``shrinkage``), from
+the most flexible to the simplest."""
 # A feature or output whose spread is below this (relative to its size) counts as constant.
 _FLAT = 1e-9
 
@@ -64,6 +76,7 @@ class FitOptions:
     coefficients: bool = False
     scaling: bool = False
     folds: int = 0
+    shrinkage: str = "none"
 
     @property
     def any(self) -> bool:
@@ -201,6 +214,51 @@ def _line(raw: np.ndarray, goal: np.ndarray) -> tuple[float, float] | None:
     return (slope, offset) if np.isfinite(slope) and np.isfinite(offset) else None
 
 
+def _line_of(raw, goals, masks, clips) -> tuple[float, float, float] | None:
+    """The least-squares line of ``goals`` on ``raw`` over ``clips`` (commanded frames), with
+    the goals' mean there: (slope, offset, mean)."""
+    goal = np.concatenate([goals[c][masks[c]] for c in clips]) if clips else np.zeros(0)
+    line = _line(np.concatenate([raw[c][masks[c]] for c in clips]) if clips else np.zeros(0), goal)
+    return None if line is None else (line[0], line[1], float(goal.mean()))
+
+
+def _shrunk(line: tuple[float, float, float], shrink: float) -> tuple[float, float]:
+    """``shrink * (slope x + offset) + (1 - shrink) * mean`` as a slope and an offset."""
+    slope, offset, mean = line
+    return shrink * slope, shrink * offset + (1.0 - shrink) * mean
+
+
+def _choose_shrinkage(fold_raw, fold_lines, goals, masks, groups, rule: str) -> float:
+    """The choice among :data:`SHRINKAGE` (1: the line as fitted, 0: the mean) from the held-out
+    clips' errors: ``mean``, the one-standard-error rule on their mean; ``median``, the least
+    median. 1 without folds."""
+    if not groups or any(line is None for line in fold_lines):
+        return 1.0
+    clips = [(j, c) for j, held in enumerate(groups) for c in held if masks[c].any()]
+    if len(clips) < 2:
+        return 1.0
+    errors = np.zeros((len(SHRINKAGE), len(clips)))  # root mean square per held-out clip, as F and Y
+    for k, (j, c) in enumerate(clips):
+        for i, shrink in enumerate(SHRINKAGE):
+            slope, offset = _shrunk(fold_lines[j], shrink)
+            errors[i, k] = math.sqrt(float(np.mean((slope * fold_raw[j][c][masks[c]] + offset
+                                                    - goals[c][masks[c]]) ** 2)))
+    if rule == "median":  # the typical clip's error, ties to the more shrunk
+        typical = np.median(errors, axis=1)
+        return SHRINKAGE[max(i for i in range(len(SHRINKAGE)) if typical[i] <= typical.min())]
+    return SHRINKAGE[_one_standard_error(errors)]
+
+
+def _one_standard_error(errors: np.ndarray) -> int:
+    """Of candidates ordered from the most flexible to the simplest, with held-out errors
+    ``[candidate, fold]``, the simplest whose mean is within one standard error of the least."""
+    mean = errors.mean(axis=1)
+    best = int(np.argmin(mean))
+    folds = errors.shape[1]
+    bound = mean[best] + errors[best].std(ddof=1) / math.sqrt(folds) if folds > 1 else mean[best]
+    return max(i for i in range(len(mean)) if mean[i] <= bound)
+
+
 @dataclass
 class Fitted:
     """What :func:`fit_program` returns.
@@ -264,19 +322,21 @@ def fit_program(program: Program, runs: Sequence, targets: Sequence[tuple[np.nda
                             for k in range(len(groups))]
         for c, values in enumerate(raw):
             commands[c][:, output] = values
-        line = _line(np.concatenate([r[m] for r, m in zip(raw, masks)]),
-                     np.concatenate([g[m] for g, m in zip(goals, masks)])) if options.scaling else None
-        if line is not None:
-            scaling[name] = line
+        everything = list(range(len(runs)))
+        line = _line_of(raw, goals, masks, everything) if options.scaling else None
+        fold_lines = []
         for k, held in enumerate(groups):
-            mine = fold_raw[k]
-            fold_line = line
-            if options.scaling:
-                others = [c for c in range(len(runs)) if c not in set(held)]
-                fold_line = _line(np.concatenate([mine[c][masks[c]] for c in others]),
-                                  np.concatenate([goals[c][masks[c]] for c in others]))
+            others = [c for c in everything if c not in set(held)]
+            fold_lines.append(_line_of(fold_raw[k], goals, masks, others) if options.scaling else None)
+        shrink = _choose_shrinkage(fold_raw, fold_lines, goals, masks, groups, options.shrinkage) \
+            if options.scaling and options.shrinkage != "none" else 1.0
+        if line is not None:
+            scaling[name] = _shrunk(line, shrink)
+        for k, held in enumerate(groups):
+            fold_line = line if not options.scaling else fold_lines[k]
+            fold_line = None if fold_line is None else _shrunk(fold_line, shrink)
             for c in held:
-                values = mine[c] if fold_line is None else fold_line[0] * mine[c] + fold_line[1]
+                values = fold_raw[k][c] if fold_line is None else fold_line[0] * fold_raw[k][c] + fold_line[1]
                 held_out[c][:, output] = values  # type: ignore[index]
     refit = tree is not program.trees["command"]
     fitted = program.replace(trees={**program.trees, "command": tree}) if refit else program
@@ -315,10 +375,7 @@ def _choose_penalty(ridge: _Ridge, goals: Sequence[np.ndarray], groups: list[np.
         for i, penalty in enumerate(PENALTIES):
             weights = ridge.solve(penalty, held)
             errors[i, j] = sum(float(np.sum((ridge.predict(c, weights) - goals[c]) ** 2)) for c in held) / frames
-    mean = errors.mean(axis=1)
-    best = int(np.argmin(mean))
-    bound = mean[best] + errors[best].std(ddof=1) / math.sqrt(len(groups)) if len(groups) > 1 else mean[best]
-    return PENALTIES[max(i for i in range(len(PENALTIES)) if mean[i] <= bound)]
+    return PENALTIES[_one_standard_error(errors)]
 
 
 def _write_terms(tree: Node, terms: list[Term], coefficients: np.ndarray,

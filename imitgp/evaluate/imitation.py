@@ -137,7 +137,8 @@ class ImitationSpec(EvaluationSpec):
         except DatasetError as error:
             raise RecipeError(f"{where} {error}") from None
         learning = recipe.learning
-        fit = FitOptions(coefficients=learning.coefficients, scaling=learning.scaling, folds=learning.folds)
+        fit = FitOptions(coefficients=learning.coefficients, scaling=learning.scaling, folds=learning.folds,
+                         shrinkage=learning.shrinkage)
         cache = recipe.executor.cache_mb << 20
         common = {"path": str(path), "size": size, "rotation": values["rotation"], "limits": recipe.limits_dict}
         specs = {"train": cls(clips=split.train, fit=fit, cache_bytes=cache, **common)}
@@ -190,7 +191,8 @@ class ImitationSpec(EvaluationSpec):
     def describe(self) -> dict:
         return {"evaluation": self.kind, "dataset": self.path, "clips": [c.name for c in self.clips],
                 "size": list(self.size) if self.size else None, "rotation": self.rotation,
-                "fit": {"coefficients": self.fit.coefficients, "scaling": self.fit.scaling, "folds": self.fit.folds}}
+                "fit": {"coefficients": self.fit.coefficients, "scaling": self.fit.scaling, "folds": self.fit.folds,
+                        "shrinkage": self.fit.shrinkage}}
 
 
 @dataclass

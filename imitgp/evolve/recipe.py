@@ -77,6 +77,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                          "training clips, and keep them (Lamarckian local optimisation)."),
         "scaling": Key(_BOOL, True, "Linear scaling of each output (Keijzer 2003): slope and offset fitted "
                                     "by least squares on the training clips, stored in the program."),
+        "shrinkage": Key(_STR, "none", "Pull each output's scaling toward the training mean by a fraction "
+                                         "chosen on the held-out clips (needs scaling and folds): median (the "
+                                         "least median clip error), mean (one-standard-error rule on the mean "
+                                         "clip error) or none.", choices=("median", "mean", "none")),
         "folds": Key(_INT, 8, "Score what is fitted out of fold: the training clips in this many contiguous "
                               "groups, each predicted by the fit on the others (0 or 1: in-sample scores).",
                      minimum=0),

@@ -541,7 +541,7 @@ def _run_info(plan: Plan, recipe: Recipe, datasets: dict[str, str]) -> dict:
         info.update(dataset=train.path, dataset_blake2=datasets.get(train.path),  # type: ignore[attr-defined]
                     rotation=phase.rotation,
                     learning={"coefficients": train.fit.coefficients, "scaling": train.fit.scaling,  # type: ignore[attr-defined]
-                              "folds": train.fit.folds},  # type: ignore[attr-defined]
+                              "folds": train.fit.folds, "shrinkage": train.fit.shrinkage},  # type: ignore[attr-defined]
                     **{f"{which}_clips": [c.name for c in phase.specs[which].clips] if which in phase.specs else []  # type: ignore[attr-defined]
                        for which in ("train", "validation", "test")})
     return info

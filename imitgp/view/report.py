@@ -146,7 +146,9 @@ def _learning(learning: dict) -> str:
     if not parts:
         return "nothing (the paper's evaluation)"
     folds = learning.get("folds", 0)
-    return " and ".join(parts) + (f"; training scores out of fold ({folds} folds)" if folds >= 2 else "")
+    shrink = learning.get("shrinkage", "none") if learning.get("scaling") and folds >= 2 else "none"
+    return " and ".join(parts) + (f" (shrunk toward the mean, {shrink} rule)" if shrink != "none" else "") + \
+        (f"; training scores out of fold ({folds} folds)" if folds >= 2 else "")
 
 
 def _default_select(record: RunRecord) -> str:

@@ -3,7 +3,9 @@
 R = alpha_0 + sum_i alpha_i mu_i, with mu_i = mu_Li + mu_Ri or mu_Li - mu_Ri, the
 means of the pixels of window pair i: a window on the left half and its mirror
 on the right. Coordinates are relative to the image size, so a pair applies to a
-subsampled image too. Means come from one integral image per frame.
+subsampled image too. Means come from one integral image per frame; on a whole clip
+(the batched interpreter) the integral images of an input are computed once and shared
+by every window integral reading it.
 
 The output is linear in alpha_0 and the alpha_i (:class:`~imitgp.registry.Linear`):
 the features are the mu_i, which depend on the windows' bounds and operators only,
@@ -59,6 +61,25 @@ def window_features(image: np.ndarray, *, windows: tuple[Window, ...], **_: obje
     return out
 
 
+def integral_tables(frames) -> np.ndarray:
+    """The integral images of a clip's frames, ``float64[T, H + 1, W + 1]``."""
+    return np.stack([cv2.integral(frame, sdepth=cv2.CV_64F) for frame in frames])
+
+
+def table_features(tables: np.ndarray, *, windows: tuple[Window, ...], **_: object) -> np.ndarray:
+    """:func:`window_features` of every frame at once from :func:`integral_tables`, ``float64[T, n]``
+    (the same operations in the same order: equal to the last bit)."""
+    height, width = tables.shape[1] - 1, tables.shape[2] - 1
+    out = np.empty((tables.shape[0], len(windows)))
+    for i, window in enumerate(windows):
+        means = []
+        for x0, x1, y0, y1 in window_bounds(window, width, height):
+            total = tables[:, y1, x1] - tables[:, y0, x1] - tables[:, y1, x0] + tables[:, y0, x0]
+            means.append(total / ((x1 - x0) * (y1 - y0)))
+        out[:, i] = means[0] + means[1] if window.sign == "+" else means[0] - means[1]
+    return out
+
+
 def _feature_key(params) -> str:
     return json.dumps([[w.x1, w.x2, w.y1, w.y2, w.sign] for w in params["windows"]])
 
@@ -73,7 +94,7 @@ def _with_coefficients(params, intercept: float, coefficients) -> dict:
 
 
 WINDOWS_LINEAR = Linear(features=window_features, feature_key=_feature_key, coefficients=_coefficients,
-                        with_coefficients=_with_coefficients)
+                        with_coefficients=_with_coefficients, table=integral_tables, table_features=table_features)
 
 
 @primitive(returns=Kind.REAL, symbol="REAL", linear=WINDOWS_LINEAR, integrates_windows=True)

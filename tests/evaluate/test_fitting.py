@@ -127,6 +127,66 @@ def test_an_unrelated_output_stays_the_training_mean():
     assert kept.params["windows"][0].alpha == 0.0
 
 
+def _slowdown_clips(seed: int = 3) -> list[Clip]:
+    """The corridor's forward speed in miniature: 30 cm/s and a wandering hand on most clips,
+    whose left half differs in brightness from clip to clip for reasons unrelated to speed;
+    on the first two a slowdown that the left half's brightness tells."""
+    rng = np.random.default_rng(seed)
+    clips = []
+    for c in range(8):
+        level = 120.0 if c < 2 else rng.uniform(105, 135)
+        left = np.clip(level + np.cumsum(rng.normal(0, 15 if c < 2 else 1, 20)), 0, 255).round()
+        images = np.full((20, 8, 16), 100, np.uint8)
+        images[:, :, :8] = left[:, None, None]
+        forward = 30.0 - 0.3 * (left - 120.0) if c < 2 else 30.0 + rng.normal(0, 0.4, 20)
+        clips.append(Clip(f"s{c}", images, np.arange(20, dtype=np.int64) * 100_000_000, forward,
+                          np.zeros(20), Camera.from_hfov(16, 8, 90.0)))
+    return clips
+
+
+def _forward_slope(clips: list[Clip], shrinkage: str) -> float:
+    """The forward scaling's slope fitted on ``clips`` for a program whose forward is the left
+    half's brightness."""
+    brightness = window(alpha=1.0, alpha0=0.0, windows=(Window(0.0, 0.5, 0.0, 1.0, "+", 1.0),))
+    forward = node("divide", brightness, node("scalarConstant", value=1.0))  # not a linear term: only scaling
+    fitness = Imitation(clips, fit=FitOptions(scaling=True, folds=8, shrinkage=shrinkage))
+    return Program.from_json(fitness(program(window(), forward=forward), fit=True).program).scaling["forward"][0]
+
+
+def test_shrinkage_pulls_a_line_that_helps_few_clips_toward_the_mean():
+    clips = _slowdown_clips()
+    full, shrunk = _forward_slope(clips, "none"), _forward_slope(clips, "median")
+    assert full < -0.2  # the least-squares line follows the two slowdowns
+    assert full * 0.5 <= shrunk <= 0.0  # the typical clip has no slowdown: at most half the line kept
+    # the scores follow: on the clips without a slowdown the shrunk program errs less
+    straight = clips[2:]
+    brightness = window(alpha=1.0, alpha0=0.0, windows=(Window(0.0, 0.5, 0.0, 1.0, "+", 1.0),))
+    tree = node("divide", brightness, node("scalarConstant", value=1.0))
+    errors = []
+    for rule in ("none", "median"):
+        fitted = Imitation(clips, fit=FitOptions(scaling=True, folds=8, shrinkage=rule))(
+            program(window(), forward=tree), fit=True)
+        errors.append(Imitation(straight)(Program.from_json(fitted.program)).objectives["F"])
+    assert errors[1] < errors[0]
+
+
+def test_shrinkage_keeps_a_line_that_helps_every_clip():
+    clips = balance_clips(count=8, noise=1.0, seed=4)
+    yaw = node("divide", window(alpha=2.0, alpha0=10.0), node("scalarConstant", value=1.0))
+    for rule in ("median", "mean", "none"):
+        fitted = Imitation(clips, fit=FitOptions(scaling=True, folds=4, shrinkage=rule))(program(yaw), fit=True)
+        assert Program.from_json(fitted.program).scaling["yaw"][0] == pytest.approx(0.2, rel=0.05)
+
+
+def test_shrinkage_needs_folds():
+    clips = _slowdown_clips()
+    brightness = window(alpha=1.0, alpha0=0.0, windows=(Window(0.0, 0.5, 0.0, 1.0, "+", 1.0),))
+    forward = node("divide", brightness, node("scalarConstant", value=1.0))
+    slopes = [Program.from_json(Imitation(clips, fit=FitOptions(scaling=True, folds=0, shrinkage=rule))(
+        program(window(), forward=forward), fit=True).program).scaling["forward"][0] for rule in ("median", "none")]
+    assert slopes[0] == slopes[1] != 0.0
+
+
 def test_fitted_features_are_what_the_streaming_controller_computes():
     clips = balance_clips(count=3)
     fitted = Program.from_json(Imitation(clips, fit=FitOptions(coefficients=True, scaling=True))(

@@ -195,3 +195,35 @@ def test_subtree_cache_keeps_filtered_image_subtrees_apart():
     shared = Imitation([clip])
     shared(a)
     assert shared(b).objectives["Y"] == fresh  # the command subtree's value depends on b's detection tree
+
+
+def test_window_integrals_reading_one_image_share_its_integral_images(monkeypatch):
+    import cv2
+
+    from imitgp.evaluate.batched import run_programs
+    from imitgp.vision.integral import integral_tables, table_features, window_features
+
+    clip = synthetic_clip(frames=5)
+    frames = [f.astype(np.float32) for f in clip.frames]
+    windows = (Window(0.05, 0.4, 0.1, 0.9, "-", 0.7), Window(0.2, 0.5, 0.0, 0.3, "+", 0.05))
+    # the clip's features from the tables are the per-frame features to the last bit
+    assert np.array_equal(table_features(integral_tables(frames), windows=windows),
+                          np.stack([window_features(f, windows=windows) for f in frames]))
+
+    def windows_on(image, alpha0):
+        return node("windowsIntegralCompute", image, alpha0=alpha0, windows=windows[:1] if alpha0 > 0 else windows)
+
+    blurred = node("gaussian", node("videoImage"), sigma=1.5)
+    programs = [Program("command", {"command": node("directMove", windows_on(node("videoImage"), 1.0),
+                                                    windows_on(blurred, -1.0))}),
+                Program("command", {"command": node("directMove", windows_on(node("videoImage"), -2.0),
+                                                    windows_on(blurred, 2.0))})]
+    expected = [run_batched(p, clip_context(clip)) for p in programs]
+    calls = []
+    real = cv2.integral
+    monkeypatch.setattr(cv2, "integral", lambda *a, **k: calls.append(1) or real(*a, **k))
+    shared = run_programs(programs, clip_context(clip))
+    # four window integrals, two distinct inputs: each input's integral images once per frame
+    assert len(calls) == 2 * len(clip)
+    for mine, alone in zip(shared, expected):
+        assert np.array_equal(mine.forward, alone.forward) and np.array_equal(mine.yaw, alone.yaw)
