@@ -19,6 +19,13 @@ time of 40,000 evaluations, and the peak memory of a worker.
 
     python benchmarks/bench_evolve.py                    # 3 generations (~10 minutes)
     python benchmarks/bench_evolve.py --generations 5 --sample 30
+    python benchmarks/bench_evolve.py --full             # the whole recipe, timed end to end
+
+``--full`` measures, in one run, the baseline (1) on a sample of the initial population
+and then the whole recipe with the process executor on all cores, as ``imitgp evolve``
+runs it: wall time, programs bred (islands x population x (generations + 1)), and how
+many of them were distinct and evaluated (an offspring identical to a program already
+scored is answered by the archive).
 """
 
 from __future__ import annotations
@@ -105,10 +112,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--recipe", type=Path, default=ROOT / "recipes" / "corridor-paper.toml")
     parser.add_argument("--generations", type=int, default=3)
-    parser.add_argument("--sample", type=int, default=20, help="programs per generation for strategies 1 and 2")
+    parser.add_argument("--sample", type=int, default=None,
+                        help="programs per generation for strategies 1 and 2 (default 20); with --full, programs "
+                             "of the initial population for the baseline (default 100: streaming costs vary a "
+                             "lot from program to program)")
     parser.add_argument("--json", type=Path, help="write the figures here too")
+    parser.add_argument("--full", action="store_true", help="time the whole recipe end to end instead")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
+    if args.full:
+        args.sample = args.sample or 100
+        return full_run(args)
+    args.sample = args.sample or 20
     from imitgp.evaluate.executor import ProcessExecutor, SerialExecutor
     from imitgp.program.tree import Program
 
@@ -154,6 +169,40 @@ def main(argv: list[str] | None = None) -> int:
           f"this process {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     if args.json:
         args.json.write_text(json.dumps({"rates": rates, "cache": stats, "programs": total}, indent=1))
+    return 0
+
+
+def full_run(args) -> int:
+    """The baseline on the initial population, then the whole recipe timed (``--full``)."""
+    from imitgp.evolve import engine
+    from imitgp.evolve.recipe import load_recipe
+    from imitgp.evolve.run import evolve, prepare
+
+    plan = prepare(load_recipe(args.recipe))
+    first = [p for island in engine.initial_population(plan.config, plan.grammars, plan.seeds) for p in island]
+    rng = np.random.default_rng(0)
+    sample = list(rng.choice(first, size=min(args.sample, len(first)), replace=False))
+    clips = plan.phases[0].specs["train"].load()
+    print(f"1/2 streaming, one core, {len(sample)} programs of the initial population ...", file=sys.stderr, flush=True)
+    base = len(sample) / streaming(sample, clips)
+    with tempfile.TemporaryDirectory() as scratch:
+        print(f"2/2 the whole of {args.recipe.name} ...", file=sys.stderr, flush=True)
+        started = time.perf_counter()
+        run = evolve(args.recipe, out=Path(scratch) / "run")
+        wall = time.perf_counter() - started
+        info = json.loads((run / "run.json").read_text())
+    bred, distinct = info["populations"]["at_most_evaluations"], info["evaluations"]
+    cache = next(iter(info["cache"].values()))
+    print(f"\n{args.recipe.name} in full: {wall / 60:.1f} min on {os.cpu_count()} cores; "
+          f"{bred} programs bred, {distinct} distinct and evaluated ({100 * distinct / bred:.0f}%)")
+    print(f"{'rate':<42} {'per s':>8} {'x baseline':>11}")
+    print(f"{'streaming, one core (baseline)':<42} {base:>8.2f} {1.0:>10.1f}x")
+    print(f"{'distinct evaluations, all cores':<42} {distinct / wall:>8.2f} {distinct / wall / base:>10.1f}x")
+    print(f"{'programs bred (the paper counts these)':<42} {bred / wall:>8.2f} {bred / wall / base:>10.1f}x")
+    print(f"cache: {100 * (cache['hit_rate'] or 0):.0f}% hits; peak memory per worker {cache['peak_rss_mb']:.0f} MB")
+    if args.json:
+        args.json.write_text(json.dumps({"wall_s": wall, "bred": bred, "distinct": distinct, "baseline": base,
+                                         "cache": cache}, indent=1))
     return 0
 
 
