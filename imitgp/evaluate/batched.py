@@ -270,7 +270,7 @@ class _ClipEvaluator:
             try:
                 if not self.count:
                     features = np.zeros((0, len(params.get("windows", ()))))
-                elif linear.table is not None and linear.table_features is not None:
+                elif linear.table_features is not None and ("table", child.hash, context_key) in self.shared_tables:
                     features = linear.table_features(self._table(linear, image, ("table", child.hash, context_key)),
                                                      **params)
                 else:
@@ -286,12 +286,11 @@ class _ClipEvaluator:
         return value
 
     def _table(self, linear: Linear, image: Any, key: tuple) -> Any:
-        """The linear primitive's table of ``image``, from the memo when it is shared."""
+        """The linear primitive's table of a shared input ``image``, computed once (the memo
+        frees it with the input's last reader)."""
         table = self.memo.get(key)
         if table is None:
-            table = linear.table(image)
-            if key in self.shared_tables:
-                self.memo[key] = table
+            table = self.memo[key] = linear.table(image)
         return table
 
     def _check(self, kind: Kind, value: Any, where: str) -> None:

@@ -62,6 +62,7 @@ PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0, math.inf)
 mean). With folds, the one used is the largest whose held-out error is within one standard
 error of the least (the "one-standard-error rule", Hastie et al. 2009, sec. 7.10): an output
 is fitted only where that gains consistently across held-out clips."""
+SHRINKAGE_RULES = ("none", "median", "mean")
 SHRINKAGE = (1.0, 0.75, 0.5, 0.25, 0.0)
 """Fractions of the linear scaling kept, the rest being the training mean (``shrinkage``), from
 the most flexible to the simplest."""
@@ -77,6 +78,10 @@ class FitOptions:
     scaling: bool = False
     folds: int = 0
     shrinkage: str = "none"
+
+    def __post_init__(self) -> None:
+        if self.shrinkage not in SHRINKAGE_RULES:
+            raise ValueError(f"shrinkage must be one of {', '.join(SHRINKAGE_RULES)}, got {self.shrinkage!r}")
 
     @property
     def any(self) -> bool:

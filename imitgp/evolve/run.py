@@ -40,7 +40,7 @@ from imitgp.errors import ImitgpError, ProgramError, RecipeError, RunError, RunI
 from imitgp.evaluate.evaluation import EvaluationSpec, Score, spec_class
 from imitgp.evaluate.executor import make_executor
 from imitgp.evolve import engine, rundir
-from imitgp.evolve.recipe import Recipe, load_recipe, to_toml
+from imitgp.evolve.recipe import SCHEMA, Recipe, load_recipe, to_toml
 from imitgp.program.grammar import Grammar, load_grammar
 from imitgp.program.operators import Limits, annotate_program
 from imitgp.program.structures import get_structure
@@ -480,6 +480,17 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     return run_dir
 
 
+def _drop_new_defaults(before: dict, current: dict) -> None:
+    """Keys of ``current`` that a run recorded before they existed does not hold, where they
+    have their default (the behaviour the run had): not a difference for resuming."""
+    for section, keys in SCHEMA.items():
+        if not section or not isinstance(before.get(section), dict) or not isinstance(current.get(section), dict):
+            continue
+        for name, key in keys.items():
+            if name not in before[section] and name in current[section] and current[section][name] == key.default:
+                del current[section][name]
+
+
 def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> None:
     stored = run_dir / "recipe.toml"
     if not stored.is_file():
@@ -498,6 +509,7 @@ def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> No
     for data in (before, current):  # where evaluations run does not change the run
         data.pop("executor", None)
         data.get("output", {}).pop("dir", None)
+    _drop_new_defaults(before, current)
     if before != current:
         raise RunError(f"{run_dir}: was run with another recipe or seed than {recipe.path.name}; "
                           "resume with the same ones (and the same --seed and --set)")

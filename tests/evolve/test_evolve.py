@@ -179,6 +179,22 @@ def test_early_stopping_ends_the_run_when_validation_stalls(tmp_path, balance_da
     assert (run / "front.json").read_text() == before
 
 
+def test_a_run_recorded_before_a_new_recipe_key_resumes(tmp_path, balance_dataset):
+    from imitgp.errors import RunError
+
+    recipe = write_recipe(tmp_path, balance_dataset, generations=1, param=0.0)
+    run = evolve(recipe, out=tmp_path / "run")
+    stored = run / "recipe.toml"
+    assert 'shrinkage = "none"' in stored.read_text()
+    # as an older imitgp wrote it, without the key: the run had the default's behaviour
+    stored.write_text(stored.read_text().replace('shrinkage = "none"\n', ""))
+    evolve(recipe, resume=run)
+    # a key the run did record with another value is a different recipe
+    stored.write_text(stored.read_text().replace("[learning]", '[learning]\nshrinkage = "median"'))
+    with pytest.raises(RunError, match="another recipe"):
+        evolve(recipe, resume=run)
+
+
 @pytest.mark.parametrize("structure", ["restricted", "free"])
 def test_other_structures_evolve(tmp_path, balance_dataset, structure):
     recipe = write_recipe(tmp_path, balance_dataset, generations=2)
