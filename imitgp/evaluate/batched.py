@@ -267,12 +267,12 @@ class _ClipEvaluator:
         if features is None:
             started = time.perf_counter()
             image = self._eval(child, paths, f"{where}/0_{child.op}")
+            table_key = ("table", child.hash, context_key)
             try:
                 if not self.count:
                     features = np.zeros((0, len(params.get("windows", ()))))
-                elif linear.table_features is not None and ("table", child.hash, context_key) in self.shared_tables:
-                    features = linear.table_features(self._table(linear, image, ("table", child.hash, context_key)),
-                                                     **params)
+                elif linear.table_features is not None and table_key in self.shared_tables:
+                    features = linear.table_features(self._table(linear, image, table_key), **params)
                 else:
                     features = np.stack([linear.features(image[t], **params) for t in range(self.count)])
             except Exception as error:  # noqa: BLE001 - a failing candidate, not a crash

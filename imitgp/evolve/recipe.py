@@ -22,6 +22,7 @@ from typing import Any
 
 from imitgp.errors import RecipeError
 from imitgp.evaluate.evaluation import KINDS, Key, list_of, spec_class
+from imitgp.evaluate.fitting import SHRINKAGE_RULES
 from imitgp.program import shipped
 from imitgp.program.structures import STRUCTURES
 
@@ -80,7 +81,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "shrinkage": Key(_STR, "none", "Pull each output's scaling toward the training mean by a fraction "
                                          "chosen on the held-out clips (needs scaling and folds): median (the "
                                          "least median clip error), mean (one-standard-error rule on the mean "
-                                         "clip error) or none.", choices=("median", "mean", "none")),
+                                         "clip error) or none.", choices=SHRINKAGE_RULES),
         "folds": Key(_INT, 8, "Score what is fitted out of fold: the training clips in this many contiguous "
                               "groups, each predicted by the fit on the others (0 or 1: in-sample scores).",
                      minimum=0),
