@@ -27,7 +27,10 @@ output's line is pulled toward the training mean: ``s * (slope * output + offset
 one-standard-error rule on their mean. Why: an output whose target is mostly noise (the
 corridor expert's forward speed, 30 cm/s with a wandering hand and a slowdown on a few
 clips) is fitted to what the training clips happen to hold, and a full-amplitude line
-adds that to held-out clips. Measured on the corridor it did not help (docs/learning.md).
+adds that to held-out clips. Applied to every program evolution scores, the search
+overfits the choice (no gain on the corridor); so by default (``shrinkage_on = "best"``)
+evolution scores the full lines and only best.json is fitted with shrinkage, once, after
+it is chosen (docs/learning.md: validation F lower on every seed).
 
 **Cross-validated scores** (``folds``). Fitting many coefficients on the
 training clips makes the training score optimistic, and evolution would select
@@ -54,8 +57,8 @@ import numpy as np
 
 from imitgp.program.tree import OUTPUTS, Node, Program, replace_at
 
-__all__ = ["PENALTIES", "SHRINKAGE", "FitOptions", "Fitted", "Term", "fit_program", "linear_terms", "moving_mean",
-           "terms_of"]
+__all__ = ["PENALTIES", "SHRINKAGE", "SHRINKAGE_RULES", "SHRINKAGE_TARGETS", "FitOptions", "Fitted", "Term",
+           "fit_program", "linear_terms", "moving_mean", "terms_of"]
 
 PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0, math.inf)
 """Ridge penalties per frame on standardised features, ``inf`` being the constant (the training
@@ -63,6 +66,9 @@ mean). With folds, the one used is the largest whose held-out error is within on
 error of the least (the "one-standard-error rule", Hastie et al. 2009, sec. 7.10): an output
 is fitted only where that gains consistently across held-out clips."""
 SHRINKAGE_RULES = ("none", "median", "mean")
+SHRINKAGE_TARGETS = ("best", "every")
+"""What shrinkage applies to (``shrinkage_on``): best.json alone, after selection, or every
+program evolution scores."""
 SHRINKAGE = (1.0, 0.75, 0.5, 0.25, 0.0)
 """Fractions of the linear scaling kept, the rest being the training mean (``shrinkage``), from
 the most flexible to the simplest."""

@@ -139,9 +139,13 @@ class ImitationSpec(EvaluationSpec):
         learning = recipe.learning
         fit = FitOptions(coefficients=learning.coefficients, scaling=learning.scaling, folds=learning.folds,
                          shrinkage=learning.shrinkage)
+        only_best = learning.shrinkage_on == "best" and fit.shrinkage != "none"
         cache = recipe.executor.cache_mb << 20
         common = {"path": str(path), "size": size, "rotation": values["rotation"], "limits": recipe.limits_dict}
-        specs = {"train": cls(clips=split.train, fit=fit, cache_bytes=cache, **common)}
+        specs = {"train": cls(clips=split.train, fit=dataclasses.replace(fit, shrinkage="none") if only_best else fit,
+                              cache_bytes=cache, **common)}
+        if only_best:  # best.json is fitted once more with shrinkage, on the same clips
+            specs["train_best"] = cls(clips=split.train, fit=fit, cache_bytes=cache // 4, **common)
         for which in ("validation", "test"):
             if getattr(split, which):
                 specs[which] = cls(clips=getattr(split, which), cache_bytes=cache // 4, **common)

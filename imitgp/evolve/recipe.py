@@ -22,7 +22,7 @@ from typing import Any
 
 from imitgp.errors import RecipeError
 from imitgp.evaluate.evaluation import KINDS, Key, list_of, spec_class
-from imitgp.evaluate.fitting import SHRINKAGE_RULES
+from imitgp.evaluate.fitting import SHRINKAGE_RULES, SHRINKAGE_TARGETS
 from imitgp.program import shipped
 from imitgp.program.structures import STRUCTURES
 
@@ -82,6 +82,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                          "chosen on the held-out clips (needs scaling and folds): median (the "
                                          "least median clip error), mean (one-standard-error rule on the mean "
                                          "clip error) or none.", choices=SHRINKAGE_RULES),
+        "shrinkage_on": Key(_STR, "best", "Which programs shrinkage applies to: best (best.json alone, "
+                                          "once, after it is chosen; evolution scores the full lines) or "
+                                          "every (every program evolution scores, in its objectives).",
+                            choices=SHRINKAGE_TARGETS),
         "folds": Key(_INT, 8, "Score what is fitted out of fold: the training clips in this many contiguous "
                               "groups, each predicted by the fit on the others (0 or 1: in-sample scores).",
                      minimum=0),

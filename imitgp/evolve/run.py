@@ -553,7 +553,9 @@ def _run_info(plan: Plan, recipe: Recipe, datasets: dict[str, str]) -> dict:
         info.update(dataset=train.path, dataset_blake2=datasets.get(train.path),  # type: ignore[attr-defined]
                     rotation=phase.rotation,
                     learning={"coefficients": train.fit.coefficients, "scaling": train.fit.scaling,  # type: ignore[attr-defined]
-                              "folds": train.fit.folds, "shrinkage": train.fit.shrinkage},  # type: ignore[attr-defined]
+                              "folds": train.fit.folds,  # type: ignore[attr-defined]
+                              "shrinkage": phase.specs.get("train_best", train).fit.shrinkage,  # type: ignore[attr-defined]
+                              "shrinkage_on": plan.recipe.learning.shrinkage_on},
                     **{f"{which}_clips": [c.name for c in phase.specs[which].clips] if which in phase.specs else []  # type: ignore[attr-defined]
                        for which in ("train", "validation", "test")})
     return info
@@ -761,7 +763,14 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     best, values = _select(front, _criterion(plan, phase), ctx.validation if on_validation else None,
                            len(phase.objectives))
     # its details (per-frame RMSEs, courses reached) and per clip or course, on the training set again
-    (again,) = ctx.executor.evaluate([best], phase.key("train"), fit=True)
+    # ("train_best": fitted once more, with the shrinkage evolution did not score; docs/learning.md)
+    shrunk = "train_best" in phase.specs
+    (again,) = ctx.executor.evaluate([best], phase.key("train_best" if shrunk else "train"), fit=True)
+    if shrunk and again.program is not None and not again.error:
+        best = Program.from_json(again.program)
+        values = np.array([again.objectives[n] for n in phase.objectives], float)
+        if "validation" in phase.specs:
+            _validate_front(ctx, state, [(best, values)])
     extra: dict = {d: _finite_or_none(again.details.get(d, math.nan)) for d in phase.details}
     extra["train_parts"] = again.parts
     if "test" in phase.specs:

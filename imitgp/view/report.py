@@ -147,7 +147,8 @@ def _learning(learning: dict) -> str:
         return "nothing (the paper's evaluation)"
     folds = learning.get("folds", 0)
     shrink = learning.get("shrinkage", "none") if learning.get("scaling") and folds >= 2 else "none"
-    return " and ".join(parts) + (f" (shrunk toward the mean, {shrink} rule)" if shrink != "none" else "") + \
+    whom = "best.json's lines" if learning.get("shrinkage_on", "every") == "best" else "every program's lines"
+    return " and ".join(parts) + (f" ({whom} shrunk toward the mean, {shrink} rule)" if shrink != "none" else "") + \
         (f"; training scores out of fold ({folds} folds)" if folds >= 2 else "")
 
 

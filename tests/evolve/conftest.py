@@ -12,8 +12,11 @@ from imitgp.data import Camera, DatasetWriter
 GAIN = 0.4  # deg/s of yaw per gray level of left-minus-right brightness
 
 
-def write_balance_dataset(path: Path, *, clips: int = 8, frames: int = 10, seed: int = 0) -> Path:
-    """Frames whose left and right halves have their own brightness; yaw = GAIN (L - R) deg/s."""
+def write_balance_dataset(path: Path, *, clips: int = 8, frames: int = 10, seed: int = 0,
+                          following: set[int] | None = None) -> Path:
+    """Frames whose left and right halves have their own brightness; yaw = GAIN (L - R) deg/s
+    (with ``following``: only on those clips; on the others a steady 10 deg/s with a
+    wandering hand, so that a line fitted to all of them does not carry over)."""
     rng = np.random.default_rng(seed)
     camera = Camera.from_hfov(32, 16, 90.0)
     with DatasetWriter(path, camera=camera, source="test: brightness balance") as writer:
@@ -28,6 +31,8 @@ def write_balance_dataset(path: Path, *, clips: int = 8, frames: int = 10, seed:
                 image[:, :16], image[:, 16:] = round(left), round(right)
                 image = np.clip(image + rng.integers(-3, 4, image.shape), 0, 255).astype(np.uint8)
                 yaw_degps = GAIN * (image[:, :16].mean() - image[:, 16:].mean())
+                if following is not None and c not in following:
+                    yaw_degps = 10.0 + rng.normal(0, 2)
                 writer.add_command(t, 0.3, np.radians(yaw_degps))
                 writer.add_frame(t, image)
                 t += 100_000_000

@@ -19,7 +19,7 @@ from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions
 from imitgp.evolve.run import evolve
 from imitgp.program.tree import Program
-from tests.evolve.conftest import write_recipe
+from tests.evolve.conftest import write_balance_dataset, write_recipe
 from tests.conftest import interruptible
 
 
@@ -348,3 +348,41 @@ def test_select_on_validation_chooses_best_json_by_its_validation_score(tmp_path
     best = json.loads((run / "best.json").read_text())
     assert best["provenance"]["selected_on"] == "validation"
     assert best["objectives"]["validation"]["Y"] == min(p["objectives"]["validation"]["Y"] for p in front)
+
+
+@pytest.mark.parametrize("target", ["best", "every"])
+def test_shrinkage_on_best_fits_best_json_alone(tmp_path, target):
+    # the driver follows the brightness on two clips only: a line fitted to all does not carry over
+    dataset = write_balance_dataset(tmp_path / "few.mcap", following={1, 4}, seed=2)
+    recipe = write_recipe(tmp_path, dataset, generations=3)
+    run = evolve(recipe, out=tmp_path / "run",
+                 overrides={"learning": {"shrinkage": "median", "shrinkage_on": target}})
+    info = json.loads((run / "run.json").read_text())
+    assert info["learning"]["shrinkage"] == "median" and info["learning"]["shrinkage_on"] == target
+    best = Program.load(run / "best.json")
+    front = [Program.from_json(p) for p in json.loads((run / "front.json").read_text())["programs"]]
+    with Dataset.open(dataset) as ds:
+        train = [ds.clip(n) for n in info["train_clips"]]
+        validation = [ds.clip(n) for n in info["validation_clips"]]
+    shrunk = FitOptions(coefficients=True, scaling=True, folds=8, shrinkage="median")
+    full = FitOptions(coefficients=True, scaling=True, folds=8)
+
+    def refit(program, options):
+        score = Imitation(train, fit=options, limits=program.limits)(program, fit=True)
+        return Program.from_json(score.program) if score.program else program
+
+    def lines(program):
+        return [v for output in sorted(program.scaling) for v in program.scaling[output]]
+
+    # the front as evolution scored it: full lines ("best") or shrunk ones ("every")
+    member = front[0]
+    assert lines(refit(member, shrunk if target == "every" else full)) == pytest.approx(lines(member))
+    if target == "best":
+        chosen = min(front, key=lambda p: (p.objectives["Y"], p.size, p.hash))  # select: Y (the default)
+        assert lines(best) == pytest.approx(lines(refit(chosen, shrunk)))
+        # noise: some line is pulled toward the mean, and best.json's scores are its own
+        assert any(abs(best.scaling[o][0]) < abs(chosen.scaling[o][0]) - 1e-9 for o in best.scaling)
+        assert best.provenance["hash"] == best.hash != chosen.hash
+    held_out = Imitation(validation)(best).objectives
+    assert best.objectives["validation"]["F"] == pytest.approx(held_out["F"])
+    assert best.objectives["validation"]["Y"] == pytest.approx(held_out["Y"])

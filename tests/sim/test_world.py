@@ -38,7 +38,7 @@ def _write(tmp_path, text):
 
 def test_builtin_worlds_load_with_courses():
     names = world_names()
-    for expected in ("bookshelves", "bookshelves-1", "bookshelves-2", "bookshelves-test",
+    for expected in ("bookshelves", "bookshelves-1", "bookshelves-2", "bookshelves-test", "bookshelves-validation",
                      "blocks", "textured-blocks", "corridor", "corridor-test"):
         assert expected in names
     for name in names:

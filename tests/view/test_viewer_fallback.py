@@ -9,6 +9,7 @@ page, then send SIGINT, as a user would.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -190,7 +191,9 @@ def test_rerun_without_a_display_serves_the_web_viewer_until_ctrl_c(dataset):
     assert len(about) == 1, lines
     assert about[0].startswith("no display (none of DISPLAY, WAYLAND_DISPLAY, WAYLAND_SOCKET is set): "
                                "serving the web viewer instead at ")
-    assert f"http://localhost:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy" in about[0]
+    # the gRPC endpoint's path is Rerun's own (/proxy up to 0.46, /relay from 0.47)
+    assert re.search(rf"http://localhost:{web}/\?url=rerun%2Bhttp%3A%2F%2F127\.0\.0\.1%3A{grpc}%2F(proxy|relay) ",
+                     about[0]), about[0]
     assert "Ctrl-C" in about[0] and f"forward ports {web} and {grpc}" in about[0]
     assert lines == [about[0], "c0: 12 frames logged"], lines
     assert not any(noise in line for line in lines for noise in NOISE)
