@@ -193,7 +193,10 @@ def _phase_facts(record: RunRecord) -> list[tuple[str, str]]:
         for which in ("train", "validation", "test"):
             names = (phase.get(which) or {}).get("clips") or []
             rows.append((f"{tag}{which} clips", f"{len(names)}: {_names(names)}"))
-        fit = train.get("fit") or {}
+        fit = dict(train.get("fit") or {})
+        shrunk_best = (phase.get("train_best") or {}).get("fit")  # shrinkage of best.json alone
+        if shrunk_best:
+            fit.update(shrinkage=shrunk_best.get("shrinkage", "none"), shrinkage_on="best")
         rows.append((f"{tag}fitted", _learning(fit)))
         rows.append((f"{tag}rotation", str(phase.get("rotation", "—"))))
     if not phases:  # a run of an earlier imitgp

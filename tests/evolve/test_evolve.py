@@ -385,4 +385,10 @@ def test_shrinkage_on_best_fits_best_json_alone(tmp_path, target):
         assert best.provenance["hash"] == best.hash != chosen.hash
     held_out = Imitation(validation)(best).objectives
     assert best.objectives["validation"]["F"] == pytest.approx(held_out["F"])
+    # the report says whose lines were shrunk
+    from imitgp.view.report import write_report
+
+    report = write_report(run, tmp_path / "report").markdown.read_text()
+    whose = "best.json's lines" if target == "best" else "every program's lines"
+    assert f"({whose} shrunk toward the mean, median rule)" in report
     assert best.objectives["validation"]["Y"] == pytest.approx(held_out["Y"])
