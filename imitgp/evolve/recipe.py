@@ -83,8 +83,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                          "least median clip error), mean (one-standard-error rule on the mean "
                                          "clip error) or none.", choices=SHRINKAGE_RULES),
         "shrinkage_on": Key(_STR, "best", "Which programs shrinkage applies to: best (best.json alone, "
-                                          "once, after it is chosen; evolution scores the full lines) or "
-                                          "every (every program evolution scores, in its objectives).",
+                                          "once, after it is chosen, when the last phase imitates; evolution "
+                                          "scores the full lines) or every (every program evolution scores, "
+                                          "in its objectives).",
                             choices=SHRINKAGE_TARGETS),
         "folds": Key(_INT, 8, "Score what is fitted out of fold: the training clips in this many contiguous "
                               "groups, each predicted by the fit on the others (0 or 1: in-sample scores).",

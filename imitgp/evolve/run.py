@@ -163,6 +163,8 @@ def _phase_plan(recipe: Recipe, index: int) -> PhasePlan:
             specs["test_world"] = _closed_loop_test(phase.table, recipe, camera, where)
     else:
         camera = train.camera().to_dict()  # type: ignore[attr-defined]
+    if index != len(recipe.phases) - 1:  # shrinkage of best.json alone: only the last phase gives best.json
+        specs.pop("train_best", None)
     return PhasePlan(index, phase.evaluation, phase.generations, specs, cls.objectives, cls.details, camera, rotation)
 
 
@@ -482,13 +484,22 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
 
 def _drop_new_defaults(before: dict, current: dict) -> None:
     """Keys of ``current`` that a run recorded before they existed does not hold, where they
-    have their default (the behaviour the run had): not a difference for resuming."""
+    have the value giving the behaviour the run had (the default, but for the keys in
+    :func:`_behaviour_before`): not a difference for resuming."""
     for section, keys in SCHEMA.items():
         if not section or not isinstance(before.get(section), dict) or not isinstance(current.get(section), dict):
             continue
         for name, key in keys.items():
-            if name not in before[section] and name in current[section] and current[section][name] == key.default:
+            if name not in before[section] and name in current[section] and \
+                    current[section][name] == _behaviour_before(section, name, before, key.default):
                 del current[section][name]
+
+
+def _behaviour_before(section: str, name: str, before: dict, default):
+    """The value of a key that a run recorded before the key existed behaved as."""
+    if (section, name) == ("learning", "shrinkage_on") and before[section].get("shrinkage", "none") != "none":
+        return "every"  # shrinkage then applied to every program evolution scored
+    return default
 
 
 def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> None:
@@ -709,10 +720,12 @@ def _named(names, values) -> dict:
     return {name: _finite_or_none(value) for name, value in zip(names, values)}
 
 
-def _program_record(ctx: _Context, state, program: Program, values, extra: dict | None = None) -> Program:
+def _program_record(ctx: _Context, state, program: Program, values, extra: dict | None = None,
+                    validation: list | None = None) -> Program:
     plan, phase = ctx.plan, ctx.plan.phases[state.phase]
     objectives = {**_named(phase.objectives, values), "size": program.size}
-    validation = ctx.validation.get(program.hash)
+    if validation is None:
+        validation = ctx.validation.get(program.hash)
     if validation is not None:  # null where the program failed on the validation set
         objectives["validation"] = _named((*phase.objectives, *phase.details), validation)
     objectives.update(extra or {})
@@ -766,11 +779,18 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     # ("train_best": fitted once more, with the shrinkage evolution did not score; docs/learning.md)
     shrunk = "train_best" in phase.specs
     (again,) = ctx.executor.evaluate([best], phase.key("train_best" if shrunk else "train"), fit=True)
-    if shrunk and again.program is not None and not again.error:
+    validation = None  # the shrunk best.json's own (a program's hash leaves out its scaling)
+    if shrunk and again.error:
+        ctx.executor.faults.append(f"{phase.key('train_best')}: best.json could not be fitted with shrinkage "
+                                   f"({again.error}); it is kept as evolution scored it")
+        (again,) = ctx.executor.evaluate([best], phase.key("train"), fit=True)
+    elif shrunk and again.program is not None:
         best = Program.from_json(again.program)
         values = np.array([again.objectives[n] for n in phase.objectives], float)
         if "validation" in phase.specs:
-            _validate_front(ctx, state, [(best, values)])
+            (scored,) = ctx.executor.evaluate([best], phase.key("validation"))
+            validation = [scored.objectives[n] for n in phase.objectives] + \
+                [scored.details.get(d, math.nan) for d in phase.details]
     extra: dict = {d: _finite_or_none(again.details.get(d, math.nan)) for d in phase.details}
     extra["train_parts"] = again.parts
     if "test" in phase.specs:
@@ -787,7 +807,7 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
                                "courses": driven.parts}
     if phase.baselines:
         extra["baselines"] = {which: scores for which, scores in phase.baselines.items() if which != "fitted"}
-    record = _program_record(ctx, state, best, values, extra)
+    record = _program_record(ctx, state, best, values, extra, validation)
     record = record.replace(provenance={**record.provenance,
                                         "selected_on": "validation" if on_validation else "train"})
     record.save(ctx.run_dir / "best.json")

@@ -193,6 +193,15 @@ def test_a_run_recorded_before_a_new_recipe_key_resumes(tmp_path, balance_datase
     stored.write_text(stored.read_text().replace("[learning]", '[learning]\nshrinkage = "median"'))
     with pytest.raises(RunError, match="another recipe"):
         evolve(recipe, resume=run)
+    # a run that shrank before shrinkage_on existed shrank every program: "every", not the default
+    every = {"learning": {"shrinkage": "median", "shrinkage_on": "every"}}
+    older = evolve(recipe, out=tmp_path / "older", overrides=every)
+    stored = older / "recipe.toml"
+    assert 'shrinkage_on = "every"\n' in stored.read_text()
+    stored.write_text(stored.read_text().replace('shrinkage_on = "every"\n', ""))
+    with pytest.raises(RunError, match="another recipe"):
+        evolve(recipe, resume=older, overrides={"learning": {"shrinkage": "median"}})
+    evolve(recipe, resume=older, overrides=every)
 
 
 @pytest.mark.parametrize("structure", ["restricted", "free"])
@@ -350,13 +359,13 @@ def test_select_on_validation_chooses_best_json_by_its_validation_score(tmp_path
     assert best["objectives"]["validation"]["Y"] == min(p["objectives"]["validation"]["Y"] for p in front)
 
 
-@pytest.mark.parametrize("target", ["best", "every"])
-def test_shrinkage_on_best_fits_best_json_alone(tmp_path, target):
+@pytest.mark.parametrize("target, coefficients", [("best", True), ("every", True), ("best", False)])
+def test_shrinkage_on_best_fits_best_json_alone(tmp_path, target, coefficients):
     # the driver follows the brightness on two clips only: a line fitted to all does not carry over
     dataset = write_balance_dataset(tmp_path / "few.mcap", following={1, 4}, seed=2)
     recipe = write_recipe(tmp_path, dataset, generations=3)
-    run = evolve(recipe, out=tmp_path / "run",
-                 overrides={"learning": {"shrinkage": "median", "shrinkage_on": target}})
+    run = evolve(recipe, out=tmp_path / "run", overrides={"learning": {
+        "shrinkage": "median", "shrinkage_on": target, "coefficients": coefficients}})
     info = json.loads((run / "run.json").read_text())
     assert info["learning"]["shrinkage"] == "median" and info["learning"]["shrinkage_on"] == target
     best = Program.load(run / "best.json")
@@ -364,8 +373,8 @@ def test_shrinkage_on_best_fits_best_json_alone(tmp_path, target):
     with Dataset.open(dataset) as ds:
         train = [ds.clip(n) for n in info["train_clips"]]
         validation = [ds.clip(n) for n in info["validation_clips"]]
-    shrunk = FitOptions(coefficients=True, scaling=True, folds=8, shrinkage="median")
-    full = FitOptions(coefficients=True, scaling=True, folds=8)
+    shrunk = FitOptions(coefficients=coefficients, scaling=True, folds=8, shrinkage="median")
+    full = FitOptions(coefficients=coefficients, scaling=True, folds=8)
 
     def refit(program, options):
         score = Imitation(train, fit=options, limits=program.limits)(program, fit=True)
@@ -380,15 +389,18 @@ def test_shrinkage_on_best_fits_best_json_alone(tmp_path, target):
     if target == "best":
         chosen = min(front, key=lambda p: (p.objectives["Y"], p.size, p.hash))  # select: Y (the default)
         assert lines(best) == pytest.approx(lines(refit(chosen, shrunk)))
-        # noise: some line is pulled toward the mean, and best.json's scores are its own
+        # some line is pulled toward the mean (the hash, which leaves out the scaling, may not change)
         assert any(abs(best.scaling[o][0]) < abs(chosen.scaling[o][0]) - 1e-9 for o in best.scaling)
-        assert best.provenance["hash"] == best.hash != chosen.hash
+        assert best.provenance["hash"] == best.hash
+        assert Imitation(validation)(chosen).objectives["Y"] != pytest.approx(Imitation(validation)(best).objectives["Y"])
+    # best.json's validation scores are its own
     held_out = Imitation(validation)(best).objectives
     assert best.objectives["validation"]["F"] == pytest.approx(held_out["F"])
+    assert best.objectives["validation"]["Y"] == pytest.approx(held_out["Y"])
+    assert info["best"]["validation"]["Y"] == pytest.approx(held_out["Y"])
     # the report says whose lines were shrunk
     from imitgp.view.report import write_report
 
     report = write_report(run, tmp_path / "report").markdown.read_text()
     whose = "best.json's lines" if target == "best" else "every program's lines"
     assert f"({whose} shrunk toward the mean, median rule)" in report
-    assert best.objectives["validation"]["Y"] == pytest.approx(held_out["Y"])

@@ -43,6 +43,20 @@ def test_the_paper_experiments_have_their_phases():
     assert load_recipe(RECIPES / "paper" / "6.2-corridor.toml").phases[0].table["test_world"] == "corridor"
 
 
+def test_shrinkage_of_best_json_alone_is_planned_for_the_last_phase_only():
+    from imitgp.evolve.run import _run_info, _datasets, prepare
+
+    corridor = prepare(load_recipe(RECIPES / "corridor.toml"))  # shrinkage = "median"
+    assert corridor.phases[0].specs["train"].fit.shrinkage == "none"  # evolution scores the full lines
+    assert corridor.phases[0].specs["train_best"].fit.shrinkage == "median"
+    # an imitation phase followed by a goal phase gives no best.json: nothing to shrink there
+    recipe = load_recipe(RECIPES / "paper" / "5.2-two-phase.toml", {"learning": {"shrinkage": "median"}})
+    plan = prepare(recipe)
+    assert [p.evaluation for p in plan.phases] == ["imitation", "goal"]
+    assert "train_best" not in plan.phases[0].specs
+    assert _run_info(plan, recipe, _datasets(plan))["learning"]["shrinkage"] == "none"
+
+
 def test_donkeycar_recipe_loads_once_its_dataset_is_recorded(tmp_path):
     text = (RECIPES / "donkeycar.toml").read_text().replace("../datasets/donkey-tub.mcap", str(tmp_path / "t.mcap"))
     (tmp_path / "t.mcap").write_bytes(b"x")
