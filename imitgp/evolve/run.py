@@ -702,9 +702,13 @@ def _validate_front(ctx: _Context, state, front: list) -> None:
     todo = [p for p, _ in front if p.hash not in ctx.validation]
     scores = ctx.executor.evaluate(todo, phase.key("validation")) if todo else []
     for program, result in zip(todo, scores):
-        ctx.validation[program.hash] = [result.objectives[n] for n in phase.objectives] + \
-            [result.details.get(d, math.nan) for d in phase.details]
+        ctx.validation[program.hash] = _scores(phase, result)
         ctx.history.add(state.generation, -1, phase.index, "validation", program, result, 0)
+
+
+def _scores(phase: PhasePlan, score: Score) -> list[float]:
+    """A score's objectives, then its details (NaN where missing), in the phase's order."""
+    return [score.objectives[n] for n in phase.objectives] + [score.details.get(d, math.nan) for d in phase.details]
 
 
 def _save(ctx: _Context, state) -> None:
@@ -789,15 +793,12 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
         values = np.array([again.objectives[n] for n in phase.objectives], float)
         if "validation" in phase.specs:
             (scored,) = ctx.executor.evaluate([best], phase.key("validation"))
-            validation = [scored.objectives[n] for n in phase.objectives] + \
-                [scored.details.get(d, math.nan) for d in phase.details]
+            validation = _scores(phase, scored)
     extra: dict = {d: _finite_or_none(again.details.get(d, math.nan)) for d in phase.details}
     extra["train_parts"] = again.parts
     if "test" in phase.specs:
         (result,) = ctx.executor.evaluate([best], phase.key("test"))
-        extra["test"] = _named((*phase.objectives, *phase.details),
-                               [result.objectives[n] for n in phase.objectives] +
-                               [result.details.get(d, math.nan) for d in phase.details])
+        extra["test"] = _named((*phase.objectives, *phase.details), _scores(phase, result))
         extra["test_parts"] = result.parts
     if "test_world" in phase.specs:
         (driven,) = ctx.executor.evaluate([best], phase.key("test_world"))
