@@ -32,6 +32,7 @@ __all__ = [
     "breed",
     "front_of",
     "initial_population",
+    "inject",
     "migrate",
     "objective_vector",
     "survive",
@@ -162,6 +163,20 @@ def migrate(state: EvolutionState, config: EvolutionConfig) -> bool:
             island.programs[slot] = program
             island.objectives[slot] = values
     return True
+
+
+def inject(state: EvolutionState, seeds: Sequence[Program]) -> None:
+    """Put ``seeds`` into the islands, round-robin as in the first population, each in place
+    of the worst individual left on its island (last by the crowded comparison of the
+    objectives the island holds). The caller evaluates them (a phase change does)."""
+    islands = len(state.islands)
+    for i, island in enumerate(state.islands):
+        mine = [s for k, s in enumerate(seeds) if k % islands == i][: len(island.programs)]
+        if not mine:
+            continue
+        order = nsga2.survive(island.objectives, mu=len(island.programs))  # best first
+        for slot, seed in zip(reversed(order), mine):
+            island.programs[slot] = seed
 
 
 def front_of(state: EvolutionState) -> list[tuple[Program, np.ndarray]]:

@@ -51,7 +51,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_size": Key(_INT, 40, "Size bound of every tree (nodes).", minimum=2, maximum=10000),
         "seeds": Key(_list(str), [], "Programs injected into the first population: files, relative to the "
                                      "recipe, or shipped names (reference-flow-balance, "
-                                     "reference-flow-balance-free)."),
+                                     "reference-flow-balance-free, reference-flow-balance-restricted)."),
     },
     "evolution": {
         "islands": Key(_INT, 4, "Number of islands (ring).", minimum=1, maximum=1000),
@@ -132,6 +132,9 @@ PHASE_KEYS: dict[str, Key] = {
     "evaluation": Key(_STR, "imitation", "Evaluation of the phase: imitation (of the [dataset]) or goal "
                                          "(reaching vs contact in the [goal] world).", choices=tuple(KINDS)),
     "generations": Key(_INT, 0, "Generations of the phase.", minimum=0, maximum=1000000),
+    "seeds": Key(_list(str), [], "Programs put into the population when the phase starts, each in place of the "
+                                 "worst of its island (files, relative to the recipe, or shipped names; the first "
+                                 "phase's join [structure] seeds)."),
 }
 """Every ``[[phases]]`` table; it may also set any key of its evaluation's table
 (``[dataset]`` for imitation, ``[goal]`` for goal reaching), for that phase only."""
@@ -208,7 +211,7 @@ class Recipe:
                 setattr(self, section, SimpleNamespace(**data[section]))
         self.name: str = data["name"]
         self.description: str = data["description"]
-        self.phases = [SimpleNamespace(evaluation=p["evaluation"], generations=p["generations"],
+        self.phases = [SimpleNamespace(evaluation=p["evaluation"], generations=p["generations"], seeds=p["seeds"],
                                        table={**data[spec_class(p["evaluation"]).table],
                                               **{k: v for k, v in p.items() if k not in PHASE_KEYS}})
                        for p in data["phases"]]
@@ -304,7 +307,7 @@ def load_recipe(path: str | os.PathLike, overrides: dict[str, dict[str, Any]] | 
 def _phases(raw: Any, where: str, generations: int) -> list[dict]:
     """The phases: the keys of PHASE_KEYS filled in, and the evaluation-table keys each one sets."""
     if raw is None:
-        return [{"evaluation": "imitation", "generations": generations}]
+        return [{"evaluation": "imitation", "generations": generations, "seeds": []}]
     if not isinstance(raw, list) or not raw or not all(isinstance(p, dict) for p in raw):
         raise RecipeError(f"{where} phases must be one or more [[phases]] tables")
     phases = []
@@ -362,10 +365,13 @@ def _check_files(recipe: Recipe, where: str) -> None:
         if value and not _exists(recipe, value, shipped.grammar):
             raise RecipeError(f"{where} [structure] {key}: {recipe.resolve(value)} does not exist (shipped "
                               f"grammars: {', '.join(shipped.grammars())})")
-    for seed in recipe.structure.seeds:
-        if not _exists(recipe, seed, shipped.controller):
-            raise RecipeError(f"{where} [structure] seeds: {recipe.resolve(seed)} does not exist (shipped "
-                              f"controllers: {', '.join(shipped.controllers())})")
+    seed_lists = [("[structure] seeds", recipe.structure.seeds)]
+    seed_lists += [(f"[[phases]] {k + 1} seeds", phase.seeds) for k, phase in enumerate(recipe.phases)]
+    for what, seeds in seed_lists:
+        for seed in seeds:
+            if not _exists(recipe, seed, shipped.controller):
+                raise RecipeError(f"{where} {what}: {recipe.resolve(seed)} does not exist (shipped "
+                                  f"controllers: {', '.join(shipped.controllers())})")
     final = spec_class(recipe.phases[-1].evaluation)
     if recipe.objectives.select not in ("", "sum", *final.objectives):
         raise RecipeError(f"{where} [objectives] select {recipe.objectives.select!r} is not an objective of the "

@@ -85,6 +85,7 @@ class PhasePlan:
     camera: dict
     rotation: str | None = None  # imitation: the rotation source (auto resolved)
     baselines: dict | None = None  # imitation: the baselines' scores per set
+    seeds: list[Program] = field(default_factory=list)  # put into the population when the phase starts
 
     def key(self, which: str) -> str:
         return f"{self.index}/{which}"
@@ -182,9 +183,25 @@ def prepare(recipe: Recipe) -> Plan:
     """Resolve grammars, every phase's evaluations, seeds and the engine's configuration."""
     grammars = _grammars(recipe)
     phases = [_phase_plan(recipe, k) for k in range(len(recipe.phases))]
+    seeds = _seeds(recipe, grammars, recipe.structure.seeds, "[structure] seeds")
+    for phase, table in zip(phases, recipe.phases):
+        phase.seeds = _seeds(recipe, grammars, table.seeds, f"[[phases]] {phase.index + 1} seeds")
+    seeds += phases[0].seeds  # the first phase starts with the first population
+    ev = recipe.evolution
+    config = engine.EvolutionConfig(
+        structure=recipe.structure.kind, islands=ev.islands, population=ev.population, crossover=ev.crossover,
+        mutation=ev.mutation, migration_interval=ev.migration_interval, migrants=min(ev.migrants, ev.population),
+        seed=ev.seed, size_objective=recipe.objectives.size, param_mutation=ev.parameter_mutation,
+        param_scale=ev.parameter_scale, init=ev.init,
+        limits=Limits(recipe.structure.max_depth, recipe.structure.max_size))
+    return Plan(recipe, grammars, phases, seeds, config)
+
+
+def _seeds(recipe: Recipe, grammars, files: list[str], what: str) -> list[Program]:
+    """The seed programs ``files`` names, checked against the recipe's structure and bounds."""
+    where = f"recipe {recipe.path.name}: {what}:"
     seeds = []
-    where = f"recipe {recipe.path.name}: [structure] seeds:"
-    for seed_file in recipe.structure.seeds:
+    for seed_file in files:
         try:
             seed = Program.load(recipe.resolve_file(seed_file))
             if seed.structure != recipe.structure.kind:
@@ -197,14 +214,7 @@ def prepare(recipe: Recipe) -> Plan:
                 recipe.structure.max_size:
             raise RecipeError(f"{where} {seed_file} (depth {seed.depth}, size {seed.size}) exceeds "
                               "max_depth or max_size")
-    ev = recipe.evolution
-    config = engine.EvolutionConfig(
-        structure=recipe.structure.kind, islands=ev.islands, population=ev.population, crossover=ev.crossover,
-        mutation=ev.mutation, migration_interval=ev.migration_interval, migrants=min(ev.migrants, ev.population),
-        seed=ev.seed, size_objective=recipe.objectives.size, param_mutation=ev.parameter_mutation,
-        param_scale=ev.parameter_scale, init=ev.init,
-        limits=Limits(recipe.structure.max_depth, recipe.structure.max_size))
-    return Plan(recipe, grammars, phases, seeds, config)
+    return seeds
 
 
 def _fingerprint(path: str) -> str:
@@ -232,6 +242,8 @@ def _resolved_data(recipe: Recipe) -> dict:
         if data["structure"][key]:
             data["structure"][key] = recipe.resolve_file(data["structure"][key])
     data["structure"]["seeds"] = [recipe.resolve_file(s) for s in data["structure"]["seeds"]]
+    for phase in data["phases"]:
+        phase["seeds"] = [recipe.resolve_file(s) for s in phase.get("seeds", [])]
     return data
 
 
@@ -493,6 +505,10 @@ def _drop_new_defaults(before: dict, current: dict) -> None:
             if name not in before[section] and name in current[section] and \
                     current[section][name] == _behaviour_before(section, name, before, key.default):
                 del current[section][name]
+    if isinstance(before.get("phases"), list) and isinstance(current.get("phases"), list):
+        for old, new in zip(before["phases"], current["phases"]):
+            if isinstance(old, dict) and isinstance(new, dict) and "seeds" not in old and new.get("seeds") == []:
+                del new["seeds"]  # [[phases]] seeds came later; none is what such a run did
 
 
 def _behaviour_before(section: str, name: str, before: dict, default):
@@ -543,6 +559,8 @@ def _relative_paths(data: dict, base: Path) -> None:
     for phase in data.get("phases") or []:
         if isinstance(phase, dict) and phase.get("path"):
             phase["path"] = relative(phase["path"])
+        if isinstance(phase, dict) and isinstance(phase.get("seeds"), list):
+            phase["seeds"] = [relative(seed) for seed in phase["seeds"]]
     structure = data.get("structure")
     if isinstance(structure, dict):
         for key in ("grammar", "detection_grammar"):
@@ -658,7 +676,9 @@ def _record(ctx: _Context, island: int, programs: list[Program], ranks: np.ndarr
 
 
 def _enter_phase(ctx: _Context, state: engine.EvolutionState, phase: PhasePlan) -> None:
-    """A new phase: the whole population re-evaluated under its objectives, a fresh archive."""
+    """A new phase: its seeds put in, the whole population re-evaluated under its objectives,
+    a fresh archive."""
+    engine.inject(state, phase.seeds)
     state.phase, state.archive = phase.index, {}
     state.best_validation, state.stale = math.inf, 0
     ctx.validation.clear()

@@ -62,6 +62,19 @@ def test_migration_waits_for_its_interval_and_needs_two_islands():
     assert not engine.migrate(_state(1, 6, generation=5), alone)
 
 
+def test_seeds_injected_at_a_phase_change_replace_the_worst_round_robin():
+    state = _state(2, 6)
+    before = [list(island.programs) for island in state.islands]
+    seeds = _programs(15, seed=11)[12:]
+    engine.inject(state, seeds)
+    # seeds 0 and 2 onto island 0, seed 1 onto island 1, each in place of the worst left there
+    assert state.islands[0].programs[5] is seeds[0] and state.islands[0].programs[4] is seeds[2]
+    assert state.islands[1].programs[5] is seeds[1]
+    assert state.islands[0].programs[:4] == before[0][:4] and state.islands[1].programs[:5] == before[1][:5]
+    engine.inject(state, [])
+    assert state.islands[1].programs[5] is seeds[1]
+
+
 def test_survival_keeps_the_best_of_parents_and_offspring():
     config = engine.EvolutionConfig(structure="command", islands=1, population=6)
     state = _state(1, 6)

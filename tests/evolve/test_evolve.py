@@ -15,6 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from imitgp.data import Dataset
+from imitgp.errors import RecipeError
 from imitgp.evaluate.imitation import Imitation
 from imitgp.evaluate.fitting import FitOptions
 from imitgp.evolve.run import evolve
@@ -189,6 +190,11 @@ def test_a_run_recorded_before_a_new_recipe_key_resumes(tmp_path, balance_datase
     # as an older imitgp wrote it, without the key: the run had the default's behaviour
     stored.write_text(stored.read_text().replace('shrinkage = "none"\n', ""))
     evolve(recipe, resume=run)
+    # nor did a phase hold seeds then
+    phases = stored.read_text().split("\n[[phases]]\n", 1)
+    assert "seeds = []" in phases[1]
+    stored.write_text(phases[0] + "\n[[phases]]\n" + phases[1].replace("seeds = []\n", ""))
+    evolve(recipe, resume=run)
     # a key the run did record with another value is a different recipe
     stored.write_text(stored.read_text().replace("[learning]", '[learning]\nshrinkage = "median"'))
     with pytest.raises(RunError, match="another recipe"):
@@ -330,6 +336,29 @@ def test_two_phase_evolution_imitates_then_reaches_the_goal(tmp_path):
     mine, theirs = spec.build()(best), spec.build()(reference)
     assert mine.objectives["G"] < theirs.objectives["G"] or mine.objectives["C"] < theirs.objectives["C"]
     assert mine.objectives["G"] == pytest.approx(best.objectives["G"])
+
+
+def test_a_phase_seed_joins_the_population_when_its_phase_starts(tmp_path):
+    # a two-phase run seeded at its goal phase: the imitation phase cannot lose the seed
+    demos = Path(__file__).resolve().parents[2] / "datasets" / "bookshelves-demos.mcap"
+    phases = (f'[[phases]]\nevaluation = "imitation"\ngenerations = 1\npath = "{demos}"\nclips = ["000-*"]\n'
+              'size = [64, 32]\n[[phases]]\nevaluation = "goal"\ngenerations = 1\n'
+              'seeds = ["reference-flow-balance-restricted"]\n')
+    path = _goal_recipe(tmp_path, "seeded.toml", phases)
+    path.write_text(path.read_text().replace("max_depth = 5", "max_depth = 8"))
+    run = evolve(path, out=tmp_path / "seeded")
+    seed = Program.load("reference-flow-balance-restricted").hash
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    rows = [k for k, h in enumerate(history["hash"]) if h == seed and history["set"][k] == "train"]
+    assert rows and all(history["phase"][k] == 1 for k in rows)  # not in the first population
+    assert min(history["generation"][k] for k in rows) == 1  # evaluated as the goal phase starts
+    assert all(np.isfinite(history["G"][k]) for k in rows)
+    stored = (run / "recipe.toml").read_text()
+    assert "reference-flow-balance-restricted" in stored
+    # a missing phase seed is a one-line recipe error naming the phase
+    path.write_text(path.read_text().replace("reference-flow-balance-restricted", "nowhere.json"))
+    with pytest.raises(RecipeError, match=r"\[\[phases\]\] 2 seeds: .*nowhere.json does not exist"):
+        evolve(path, out=tmp_path / "missing")
 
 
 def test_an_imitation_phase_with_a_test_world_drives_best_json_there(tmp_path):

@@ -40,6 +40,9 @@ def test_the_paper_experiments_have_their_phases():
     restricted = load_recipe(RECIPES / "paper" / "5.3-restricted.toml")
     assert restricted.structure.kind == "restricted" and len(restricted.phases[-1].table["courses"]) == 4
     assert restricted.phases[-1].table["test_world"] == "bookshelves-test"
+    seeded = load_recipe(RECIPES / "paper" / "5.3-restricted-seeded.toml")
+    assert [p.seeds for p in seeded.phases] == [[], ["reference-flow-balance-restricted"]]
+    assert not seeded.structure.seeds and not any(p.seeds for p in restricted.phases)
     assert load_recipe(RECIPES / "paper" / "6.2-corridor.toml").phases[0].table["test_world"] == "corridor"
 
 

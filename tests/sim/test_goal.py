@@ -101,6 +101,19 @@ def test_a_restricted_program_goes_to_the_goal_when_it_sees_no_obstacle():
     assert run.reached and run.time == pytest.approx(11.0, abs=0.5) and run.C == 0.0
 
 
+def test_the_shipped_restricted_reference_detects_and_avoids_on_its_way_to_the_goal():
+    # Fig. 1's flow balance as the command tree of Fig. 2's structure: an obstacle when the
+    # mean flow magnitude is above 3 px per frame (at 160x80), else straight to the target
+    restricted = Program.load("reference-flow-balance-restricted")
+    assert restricted.structure == "restricted" and set(restricted.trees) == {"detection", "command"}
+    evaluator = GoalSpec(world="bookshelves", courses=("d",), t_max=30.0, size=(160, 80), hfov_deg=100.0).build()
+    run = evaluator.runs(restricted)[0]
+    # measured on 2026-12-21: reached in 14.8 s with 2.1 s of contact (the free reference
+    # does not reach course d in 30 s)
+    assert run.reached and run.time == pytest.approx(14.8, abs=2.0) and run.C < 5.0
+    free = evaluator.runs(Program.load("reference-flow-balance-free"))[0]
+    assert not free.reached
+
 def test_cli_eval_world_prints_courses_writes_json_and_a_plot(tmp_path):
     plot = tmp_path / "tracks.png"
     done = subprocess.run([sys.executable, "-m", "imitgp", "eval", REFERENCE, "--world", "bookshelves",
