@@ -11,6 +11,7 @@ and the key, with a suggestion for a misspelt key.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import json
 import math
@@ -318,7 +319,7 @@ def _phases(raw: Any, where: str, generations: int) -> list[dict]:
         for key in phase:
             if key not in PHASE_KEYS and key not in table:
                 raise _unknown(here, key, [*PHASE_KEYS, *table])
-        entry = {key: _check_value(here, key, spec, phase[key]) if key in phase else spec.default
+        entry = {key: _check_value(here, key, spec, phase[key]) if key in phase else copy.deepcopy(spec.default)
                  for key, spec in PHASE_KEYS.items()}
         if "generations" not in phase:
             entry["generations"] = generations
@@ -343,6 +344,14 @@ def _check_together(recipe: Recipe, where: str) -> None:
     if ev.islands > 1 and ev.migrants >= ev.population:
         raise RecipeError(f"{where} [evolution] migrants ({ev.migrants}) must be fewer than population "
                           f"({ev.population}): migrants replace the worst of each island")
+    for index, phase in enumerate(recipe.phases):
+        seeds = len(phase.seeds) + (len(recipe.structure.seeds) if index == 0 else 0)
+        if seeds > ev.islands * (ev.population - 1):
+            raise RecipeError(f"{where} [[phases]] {index + 1} seeds: {seeds} seeds for {ev.islands} island(s) of "
+                              f"{ev.population}; at most {ev.population - 1} an island, so that evolved programs stay")
+        if index and phase.seeds and not phase.generations:
+            raise RecipeError(f"{where} [[phases]] {index + 1} seeds: the phase has no generations, so it never "
+                              "starts and its seeds would not go in")
     evaluations = ev.islands * ev.population
     if evaluations > 1_000_000:
         raise RecipeError(f"{where} [evolution] islands x population = {evaluations:,} programs per generation; "

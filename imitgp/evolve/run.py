@@ -93,6 +93,8 @@ class PhasePlan:
     def describe(self) -> dict:
         out = {"index": self.index, "evaluation": self.evaluation, "generations": self.generations,
                "objectives": list(self.objectives), "details": list(self.details)}
+        if self.seeds:  # what was put in when the phase started
+            out["seeds"] = [seed.hash for seed in self.seeds]
         for which, spec in self.specs.items():
             out[which] = spec.describe()
         if self.rotation:
@@ -453,8 +455,8 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     run_info = _run_info(plan, recipe, datasets)
     if resume is not None and (run_dir / "run.json").is_file():
         run_info = {**rundir.read_json(run_dir / "run.json"), "status": "running", "resumed": time.time()}
-        history.load(state.generation)
-        best_log.load(state.generation)
+        history.load(state.generation, state.phase)
+        best_log.load(state.generation, state.phase)
     if "baselines" not in run_info:
         _baselines(plan, run_info)
     for phase, recorded in zip(plan.phases, run_info.get("phases", [])):

@@ -113,8 +113,10 @@ class History:
         self.measures = list(measures)
         self.rows: dict[str, list] = {c: [] for c in self.columns}
 
-    def load(self, up_to_generation: int) -> None:
-        """The rows already written, up to a generation (on resume)."""
+    def load(self, up_to_generation: int, phase: int | None = None) -> None:
+        """The rows already written, up to a generation (on resume) and, within it, up to
+        ``phase`` (a phase change keeps the generation number: rows of a later phase there
+        were written after the checkpoint)."""
         import pyarrow.parquet as pq
 
         if not self.path.exists():
@@ -126,7 +128,8 @@ class History:
         missing = [c for c in self.columns if c not in table]
         if missing:
             raise RunError(f"{self.path}: not this run's history (no column {missing[0]!r})")
-        keep = [i for i, g in enumerate(table["generation"]) if g <= up_to_generation]
+        keep = [i for i, (g, f) in enumerate(zip(table["generation"], table["phase"]))
+                if g < up_to_generation or (g == up_to_generation and (phase is None or f <= phase))]
         self.rows = {c: [table[c][i] for i in keep] for c in self.columns}
 
     def add(self, generation: int, island: int, phase: int, which: str, program: Program, score: Any,
@@ -160,10 +163,10 @@ class BestLog:
         self.path = path
         self.lines: list[str] = []
 
-    def load(self, up_to_generation: int) -> None:
+    def load(self, up_to_generation: int, phase: int | None = None) -> None:
         if self.path.is_file():
             self.lines = [line for line in self.path.read_text().splitlines()
-                          if line and json.loads(line)["generation"] <= up_to_generation]
+                          if line and _not_after(json.loads(line), up_to_generation, phase)]
 
     def add(self, generation: int, phase: int, names: tuple[str, ...], key, islands) -> None:
         """The island member with the lowest ``key(objectives)`` (ties: lower others)."""
@@ -212,6 +215,13 @@ def read_checkpoint(path: Path) -> dict:
 
 def write_front(path: Path, generation: int, phase: int, records: list[dict]) -> None:
     write_json(path, {"generation": generation, "phase": phase, "programs": records})
+
+
+def _not_after(line: dict, generation: int, phase: int | None) -> bool:
+    """Whether a best-log line comes no later than ``generation`` (and ``phase`` within it)."""
+    if line["generation"] != generation:
+        return line["generation"] < generation
+    return phase is None or line.get("phase", 0) <= phase
 
 
 def load_front(run_dir: str | Path) -> list[Program]:

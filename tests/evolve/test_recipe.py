@@ -100,6 +100,12 @@ def _recipe(tmp_path, text: str) -> Path:
     ("[[phases]]\nevaluation = 'goal'\n[objectives]\nselect = 'Y'\n",
      r"select 'Y' is not an objective of the last phase \(G, C\)"),
     ("[structure]\nseeds = ['nope.json']\n", r"\[structure\] seeds: .*nope.json does not exist"),
+    ("[[phases]]\nseeds = ['nope.json']\n", r"\[\[phases\]\] 1 seeds: .*nope.json does not exist"),
+    ("[[phases]]\ngenerations = 2\n[[phases]]\ngenerations = 0\nseeds = ['reference-flow-balance']\n",
+     r"\[\[phases\]\] 2 seeds: the phase has no generations"),
+    ("[evolution]\nislands = 1\npopulation = 4\n[structure]\nseeds = ['reference-flow-balance']\n"
+     "[[phases]]\nseeds = ['reference-flow-balance', 'reference-flow-balance', 'reference-flow-balance']\n",
+     r"4 seeds for 1 island\(s\) of 4; at most 3 an island"),
     ("[evolution]\ncrossover = 1.5\n", r"are probabilities"),
     ("[limits]\nyaw = [90.0, -90.0]\n", r"\[limits\] yaw must be \[lo, hi\] with lo < hi"),
     ("[limits]\nforward = [1.0]\n", r"\[limits\] forward must be \[lo, hi\]"),

@@ -114,6 +114,7 @@ def test_the_shipped_restricted_reference_detects_and_avoids_on_its_way_to_the_g
     free = evaluator.runs(Program.load("reference-flow-balance-free"))[0]
     assert not free.reached
 
+
 def test_cli_eval_world_prints_courses_writes_json_and_a_plot(tmp_path):
     plot = tmp_path / "tracks.png"
     done = subprocess.run([sys.executable, "-m", "imitgp", "eval", REFERENCE, "--world", "bookshelves",
