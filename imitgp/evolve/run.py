@@ -442,6 +442,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     if resume is not None:
         run_dir = Path(resume)
         _check_resume(run_dir, recipe, datasets)
+        _check_seeds(run_dir, plan)
         state, validation_scores = _restore(run_dir / "checkpoint.json", plan)
     else:
         run_dir = Path(out) if out is not None else default_run_dir(recipe)
@@ -518,6 +519,17 @@ def _behaviour_before(section: str, name: str, before: dict, default):
     if (section, name) == ("learning", "shrinkage_on") and before[section].get("shrinkage", "none") != "none":
         return "every"  # shrinkage then applied to every program evolution scored
     return default
+
+
+def _check_seeds(run_dir: Path, plan: Plan) -> None:
+    """A phase's seeds are read when it starts: a resumed run must find the same programs."""
+    path = run_dir / "run.json"
+    recorded = rundir.read_json(path).get("phases") if path.is_file() else None
+    for phase, before in zip(plan.phases, recorded if isinstance(recorded, list) else []):
+        was = before.get("seeds", []) if isinstance(before, dict) else []
+        if was != [seed.hash for seed in phase.seeds]:
+            raise RunError(f"{run_dir}: the seeds of phase {phase.index + 1} changed since the run started "
+                           "(another program in a seed file); resume with the same ones")
 
 
 def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> None:

@@ -355,6 +355,15 @@ def test_a_phase_seed_joins_the_population_when_its_phase_starts(tmp_path):
     assert all(np.isfinite(history["G"][k]) for k in rows)
     stored = (run / "recipe.toml").read_text()
     assert "reference-flow-balance-restricted" in stored
+    # run.json names the seeds by hash; a resume that would read other programs is refused
+    info = json.loads((run / "run.json").read_text())
+    assert info["phases"][1]["seeds"] == [seed] and "seeds" not in info["phases"][0]
+    info["phases"][1]["seeds"] = ["0" * 24]
+    (run / "run.json").write_text(json.dumps(info))
+    from imitgp.errors import RunError
+
+    with pytest.raises(RunError, match="the seeds of phase 2 changed"):
+        evolve(path, resume=run)
     # a missing phase seed is a one-line recipe error naming the phase
     path.write_text(path.read_text().replace("reference-flow-balance-restricted", "nowhere.json"))
     with pytest.raises(RecipeError, match=r"\[\[phases\]\] 2 seeds: .*nowhere.json does not exist"):
