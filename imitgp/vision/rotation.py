@@ -84,6 +84,8 @@ def estimate_yaw(previous: np.ndarray, current: np.ndarray, *, k: np.ndarray) ->
         raise ValueError(f"frames differ in size: {np.shape(previous)[:2]} and {(height, width)}")
     if width < 4 or height < 4:
         return 0.0
+    if np.ptp(previous) == 0 or np.ptp(current) == 0:
+        return 0.0  # no texture: phase correlation would give round-off (3e-10 on some CPUs), not a shift
     size = _working_size(width, height)
     sx, sy = size[0] / width, size[1] / height
     k = np.asarray(k, np.float64)
