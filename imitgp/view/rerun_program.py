@@ -559,21 +559,23 @@ def open_recording(program: Program, *, save: str | Path | None = None, spawn: b
 
         grpc_url = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=blueprint)
         rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
-        _wait_listening(web_port or 9090)
+        if not _wait_listening(web_port or 9090):  # Rerun may move to another port unannounced
+            raise RuntimeError(f"port {web_port or 9090} did not open")
         url = f"http://localhost:{web_port or 9090}/?url={quote(grpc_url, safe='')}"
     return rec, url
 
 
-def _wait_listening(port: int, timeout: float = 10.0) -> None:
-    """Wait until the web viewer's server accepts connections (it starts in a thread of its
-    own; on a loaded machine it was seen refusing them after the address was printed)."""
+def _wait_listening(port: int, timeout: float = 10.0) -> bool:
+    """Whether the web viewer's server accepts connections within ``timeout`` s (it starts in
+    a thread of its own; it was seen refusing them after the address was printed)."""
     import socket
     import time
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
-            with socket.create_connection(("localhost", port), timeout=1.0):
-                return
+            with socket.create_connection(("127.0.0.1", port), timeout=1.0):
+                return True
         except OSError:
             time.sleep(0.05)
+    return False

@@ -9,6 +9,7 @@ page, then send SIGINT, as a user would.
 from __future__ import annotations
 
 import os
+import random
 import re
 import signal
 import socket
@@ -32,10 +33,26 @@ BESIDE = Path(sys.executable).parent / ("rerun.exe" if os.name == "nt" else "rer
 NOISE = ("Traceback", "internal error", "gRPC", "ERROR", "WARN")
 
 
+_PICKED: set[int] = set()
+
+
 def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A free port below the ephemeral range (32768-60999 on Linux), so that no outgoing
+    connection of the viewer's own can take it before its server binds it (a bind(0) port is
+    one the kernel hands out to such connections too: the test failed now and then)."""
+    rng = random.Random(os.getpid() * 1000 + len(_PICKED))
+    for _ in range(200):
+        port = rng.randrange(20000, 32000)
+        if port in _PICKED:
+            continue
+        with socket.socket() as s:
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError:
+                continue
+        _PICKED.add(port)
+        return port
+    raise RuntimeError("no free port in 20000-32000")
 
 
 def _headless(**extra: str) -> dict[str, str]:
