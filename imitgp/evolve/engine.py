@@ -157,9 +157,7 @@ def migrate(state: EvolutionState, config: EvolutionConfig) -> bool:
         chosen.append(([island.programs[k] for k in picks], island.objectives[picks].copy()))
     for i, island in enumerate(state.islands):
         programs, objectives = chosen[i - 1]  # from the previous island of the ring
-        order = nsga2.survive(island.objectives, mu=len(island.programs))  # best first
-        worst = order[len(order) - config.migrants:]
-        for slot, program, values in zip(worst, programs, objectives):
+        for slot, program, values in zip(_worst_slots(island, config.migrants), programs, objectives):
             island.programs[slot] = program
             island.objectives[slot] = values
     return True
@@ -174,9 +172,14 @@ def inject(state: EvolutionState, seeds: Sequence[Program]) -> None:
         mine = [s for k, s in enumerate(seeds) if k % islands == i][: len(island.programs)]
         if not mine:
             continue
-        order = nsga2.survive(island.objectives, mu=len(island.programs))  # best first
-        for slot, seed in zip(reversed(order), mine):
+        for slot, seed in zip(reversed(_worst_slots(island, len(mine))), mine):  # the worst first
             island.programs[slot] = seed
+
+
+def _worst_slots(island: Island, n: int) -> list[int]:
+    """The slots of the island's ``n`` worst individuals by the crowded comparison, best of them first."""
+    order = list(nsga2.survive(island.objectives, mu=len(island.programs)))  # best first
+    return order[len(order) - n:]
 
 
 def front_of(state: EvolutionState) -> list[tuple[Program, np.ndarray]]:

@@ -441,8 +441,8 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
     datasets = _datasets(plan)
     if resume is not None:
         run_dir = Path(resume)
-        _check_resume(run_dir, recipe, datasets)
-        _check_seeds(run_dir, plan)
+        recorded = _check_resume(run_dir, recipe, datasets)
+        _check_seeds(run_dir, plan, recorded)
         state, validation_scores = _restore(run_dir / "checkpoint.json", plan)
     else:
         run_dir = Path(out) if out is not None else default_run_dir(recipe)
@@ -521,10 +521,10 @@ def _behaviour_before(section: str, name: str, before: dict, default):
     return default
 
 
-def _check_seeds(run_dir: Path, plan: Plan) -> None:
-    """A phase's seeds are read when it starts: a resumed run must find the same programs."""
-    path = run_dir / "run.json"
-    recorded = rundir.read_json(path).get("phases") if path.is_file() else None
+def _check_seeds(run_dir: Path, plan: Plan, run_info: dict) -> None:
+    """A phase's seeds are read when it starts: a resumed run must find the same programs
+    (``run_info``: the run's run.json as read by :func:`_check_resume`)."""
+    recorded = run_info.get("phases")
     for phase, before in zip(plan.phases, recorded if isinstance(recorded, list) else []):
         was = before.get("seeds", []) if isinstance(before, dict) else []
         if was != [seed.hash for seed in phase.seeds]:
@@ -532,7 +532,8 @@ def _check_seeds(run_dir: Path, plan: Plan) -> None:
                            "(another program in a seed file); resume with the same ones")
 
 
-def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> None:
+def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> dict:
+    """Refuse to resume with another recipe, seed or dataset; return the run's run.json ({} when absent)."""
     stored = run_dir / "recipe.toml"
     if not stored.is_file():
         raise RunError(f"{run_dir}: not a run directory (no recipe.toml)")
@@ -561,6 +562,7 @@ def _check_resume(run_dir: Path, recipe: Recipe, datasets: dict[str, str]) -> No
             if fingerprint not in known:
                 raise RunError(f"{run_dir}: the dataset {path} changed since the run started; "
                                "its objectives would not compare")
+    return recorded_info
 
 
 def _relative_paths(data: dict, base: Path) -> None:

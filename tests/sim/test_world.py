@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from imitgp.errors import WorldError
+from imitgp.sim.geometry import clearance
 from imitgp.sim.world import load_world, world_names
+
+ROOT = Path(__file__).resolve().parents[2]
 
 GOOD = """
 [world]
@@ -39,7 +46,7 @@ def _write(tmp_path, text):
 def test_builtin_worlds_load_with_courses():
     names = world_names()
     for expected in ("bookshelves", "bookshelves-1", "bookshelves-2", "bookshelves-test", "bookshelves-validation",
-                     "blocks", "textured-blocks", "corridor", "corridor-test"):
+                     "bookshelves-rooms", "blocks", "textured-blocks", "corridor", "corridor-test"):
         assert expected in names
     for name in names:
         world = load_world(name)
@@ -51,6 +58,27 @@ def test_incremental_bookshelves_share_courses_and_add_shelves():
     worlds = [load_world(n) for n in ("bookshelves-1", "bookshelves-2", "bookshelves")]
     assert [len(w.boxes) for w in worlds] == [1, 2, 3]
     assert worlds[0].courses == worlds[1].courses == worlds[2].courses
+
+
+def test_bookshelves_rooms_is_what_its_script_writes_and_keeps_the_learning_room(tmp_path):
+    """The shipped bookshelves-rooms is reproducible by the command its header names, its
+    first room is the bookshelves room with courses a-d, and every drawn course's straight
+    line meets a bookshelf (so it has something to avoid)."""
+    out = tmp_path / "rooms.toml"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "draw_learning_rooms.py"), "--seed", "1",
+                    "--out", str(out)], check=True, capture_output=True, timeout=300)
+    shipped = (ROOT / "imitgp" / "sim" / "worlds" / "bookshelves-rooms.toml").read_text()
+    assert out.read_text() == shipped
+    assert "--seed 1" in shipped.splitlines()[0]
+    rooms, original = load_world("bookshelves-rooms"), load_world("bookshelves")
+    assert rooms.boxes[:3] == original.boxes
+    assert rooms.courses[:4] == original.courses
+    assert [c.name for c in rooms.courses[4:]] == ["e", "f", "g", "h"]
+    _, boxes, _, _ = rooms.segments()
+    for course in rooms.courses[4:]:
+        (sx, sy, _), (gx, gy) = course.start, course.goal
+        line = np.linspace((sx, sy), (gx, gy), 400)
+        assert min(clearance(boxes, x, y) for x, y in line) < 0.15, course.name
 
 
 def test_good_file_parses_units(tmp_path):
