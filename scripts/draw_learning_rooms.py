@@ -23,18 +23,13 @@ import numpy as np
 from imitgp.sim.env import SimWorld
 from imitgp.sim.expert import Expert
 from imitgp.sim.protocol import CONTACT_DISTANCE_M
-from imitgp.sim.world import WORLDS_DIR, load_world
+from imitgp.sim.geometry import clearance
+from imitgp.sim.world import WORLDS_DIR, Box, load_world
 
 ROOM = 6.0            # m, as the bookshelves room
 GAP = 1.0             # m between rooms
 SHELF = (1.4, 0.4)    # m, as its bookshelves
 NAMES = "efghijklmnopqrstuvwxyz"
-
-
-def _corners(cx, cy, yaw):
-    c, s = math.cos(yaw), math.sin(yaw)
-    hx, hy = SHELF[0] / 2, SHELF[1] / 2
-    return np.array([(cx + c * x - s * y, cy + s * x + c * y) for x, y in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))])
 
 
 def _segment_distance(p, q, a, b):
@@ -56,6 +51,11 @@ def _polygon_distance(pa, pb):
     return min(_segment_distance(pa[i], pa[(i + 1) % 4], pb[j], pb[(j + 1) % 4]) for i in range(4) for j in range(4))
 
 
+def _edges(corners):
+    """A shelf's four sides as segments [ax, ay, bx, by] (as imitgp.sim.geometry takes them)."""
+    return np.hstack([corners, np.roll(corners, -1, axis=0)])
+
+
 def _line_to_shelf(start, goal, shelf):
     return min(_segment_distance(start, goal, shelf[i], shelf[(i + 1) % 4]) for i in range(4))
 
@@ -67,7 +67,7 @@ def _draw_room(rng):
         for _ in range(200):
             cx, cy = rng.uniform(1.2, ROOM - 1.2, 2)
             yaw = math.radians(15 * int(rng.integers(0, 12)))
-            corners = _corners(cx, cy, yaw)
+            corners = Box(center=(float(cx), float(cy)), size=SHELF, yaw=yaw).corners()
             if corners.min() < 0.7 or corners.max() > ROOM - 0.7:
                 continue
             if all(_polygon_distance(corners, other) >= 0.9 for _, other in shelves):
@@ -77,12 +77,12 @@ def _draw_room(rng):
 
 
 def _draw_course(rng, shelves):
-    """A start and goal near opposite walls whose straight line meets a shelf."""
+    """A start and goal at least 4 m apart, clear of the shelves, whose straight line meets a shelf."""
     for _ in range(1000):
         start, goal = rng.uniform(0.6, ROOM - 0.6, 2), rng.uniform(0.6, ROOM - 0.6, 2)
         if np.linalg.norm(goal - start) < 4.0:
             continue
-        if any(_polygon_distance(np.array([p] * 4), c) < 0.5 for p in (start, goal) for _, c in shelves):
+        if any(clearance(_edges(c), *p) < 0.5 for p in (start, goal) for _, c in shelves):
             continue
         if min(_line_to_shelf(start, goal, c) for _, c in shelves) > 0.1:
             continue  # driving straight would not meet a shelf: nothing to avoid

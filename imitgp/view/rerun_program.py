@@ -559,9 +559,10 @@ def open_recording(program: Program, *, save: str | Path | None = None, spawn: b
 
         grpc_url = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=blueprint)
         rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
-        if not _wait_listening(web_port or 9090):  # Rerun may move to another port unannounced
-            raise RuntimeError(f"port {web_port or 9090} did not open")
-        url = f"http://localhost:{web_port or 9090}/?url={quote(grpc_url, safe='')}"
+        port = web_port or 9090  # Rerun's default
+        if not _wait_listening(port):  # Rerun may move to another port unannounced
+            raise RuntimeError(f"port {port} did not open")
+        url = f"http://localhost:{port}/?url={quote(grpc_url, safe='')}"
     return rec, url
 
 
