@@ -206,17 +206,23 @@ class WindowPairs(Param):
 
     The number of pairs is ``1 + Poisson(mean_extra)`` capped at ``max_pairs``
     (the paper leaves it open); each pair draws x1, x2 ~ U(0, 0.5), y1, y2 ~ U(0, 1),
-    alpha_i ~ N(0, 3) and the operator + or - with equal odds.
+    alpha_i ~ N(0, 3) and the operator + or - with equal odds (or only the operators
+    ``signs`` allows: ``("+",)`` for a value that stays the same when the image is mirrored).
     """
 
     mean_extra: float = 1.5
     max_pairs: int = 8
+    signs: tuple[str, ...] = ("+", "-")
+
+    @property
+    def _sign(self) -> Choice:
+        return _WINDOW_SIGN if self.signs == _WINDOW_SIGN.values else Choice(self.signs)
 
     def sample(self, rng: np.random.Generator) -> tuple[Window, ...]:
         count = min(1 + int(rng.poisson(self.mean_extra)), self.max_pairs)
         return tuple(
             Window(_WINDOW_X.sample(rng), _WINDOW_X.sample(rng), _WINDOW_Y.sample(rng),
-                   _WINDOW_Y.sample(rng), _WINDOW_SIGN.sample(rng), _WINDOW_ALPHA.sample(rng))
+                   _WINDOW_Y.sample(rng), self._sign.sample(rng), _WINDOW_ALPHA.sample(rng))
             for _ in range(count)
         )
 
@@ -227,7 +233,7 @@ class WindowPairs(Param):
             return f"has {len(value)} pairs, more than {self.max_pairs}"
         for i, w in enumerate(value):
             for name, spec in (("x1", _WINDOW_X), ("x2", _WINDOW_X), ("y1", _WINDOW_Y),
-                               ("y2", _WINDOW_Y), ("alpha", _WINDOW_ALPHA), ("sign", _WINDOW_SIGN)):
+                               ("y2", _WINDOW_Y), ("alpha", _WINDOW_ALPHA), ("sign", self._sign)):
                 problem = spec.check(getattr(w, name))
                 if problem:
                     return f"pair {i}: {name} {problem}"
@@ -245,7 +251,7 @@ class WindowPairs(Param):
     def perturb(self, value: tuple[Window, ...], rng: np.random.Generator, scale: float) -> tuple[Window, ...]:
         return tuple(Window(_WINDOW_X.perturb(w.x1, rng, scale), _WINDOW_X.perturb(w.x2, rng, scale),
                             _WINDOW_Y.perturb(w.y1, rng, scale), _WINDOW_Y.perturb(w.y2, rng, scale),
-                            _WINDOW_SIGN.perturb(w.sign, rng, scale / 4),
+                            self._sign.perturb(w.sign, rng, scale / 4),
                             _WINDOW_ALPHA.perturb(w.alpha, rng, scale)) for w in value)
 
     def to_json(self, value: tuple[Window, ...]) -> list[dict]:
@@ -268,4 +274,5 @@ class WindowPairs(Param):
         return tuple(pairs)
 
     def describe(self) -> str:
-        return f"1 + Poisson({self.mean_extra:g}) window pairs (at most {self.max_pairs})"
+        signs = "" if self.signs == _WINDOW_SIGN.values else f", operator {' or '.join(self.signs)} only"
+        return f"1 + Poisson({self.mean_extra:g}) window pairs (at most {self.max_pairs}{signs})"

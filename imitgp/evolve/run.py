@@ -7,7 +7,9 @@ the new programs evaluated by an executor under the phase's training evaluation,
 scores the front on its validation set every generation, and at a phase change
 re-evaluates the whole population under the new objectives (the history records
 the phase). At the end ``best.json`` is chosen from the last phase's front and
-scored once on its test set. The run directory is written through
+scored once on its test set; chosen on a validation set (``select_on``), the candidates
+are that front and the phase's best front member on validation so far, which may have
+left the front since (Gagne's choice against over-learning, sec. 5.3). The run directory is written through
 :mod:`imitgp.evolve.rundir`.
 
 With ``[learning]`` fitting, an imitation evaluation returns the fitted program
@@ -269,15 +271,29 @@ def _measures(plan: Plan) -> list[str]:
 # -- the engine's state in the checkpoint --------------------------------------------------------
 
 
-def _checkpoint_data(state: engine.EvolutionState, validation: dict) -> dict:
-    return {"generation": state.generation, "phase": state.phase, "evaluations": state.evaluations,
+def _checkpoint_data(state: engine.EvolutionState, validation: dict, champion: _Champion | None) -> dict:
+    data = {"generation": state.generation, "phase": state.phase, "evaluations": state.evaluations,
             "islands": [{"programs": [p.to_json() for p in island.programs],
                          "objectives": island.objectives.tolist()} for island in state.islands],
             "archive": state.archive, "validation": validation,
             "best_validation": state.best_validation, "stale": state.stale}
+    if champion is not None:
+        data["validation_best"] = {"program": champion.program.to_json(), "objectives": list(champion.objectives),
+                                   "generation": champion.generation}
+    return data
 
 
-def _restore(path: Path, plan: Plan | None = None) -> tuple[engine.EvolutionState, dict]:
+@dataclass
+class _Champion:
+    """The phase's best front member on the validation set so far (Gagne's choice, sec. 5.3):
+    it may leave the front later, as evolution goes on over-learning the training courses."""
+
+    program: Program
+    objectives: np.ndarray  # on the training set, as the front holds them
+    generation: int
+
+
+def _restore(path: Path, plan: Plan | None = None) -> tuple[engine.EvolutionState, dict, _Champion | None]:
     data = rundir.read_checkpoint(path)
     if plan is not None:
         _check_checkpoint(path, data, plan)
@@ -287,7 +303,10 @@ def _restore(path: Path, plan: Plan | None = None) -> tuple[engine.EvolutionStat
         state = engine.EvolutionState(int(data["generation"]), islands, data["archive"],
                                       float(data["best_validation"]), int(data["stale"]), int(data["phase"]),
                                       int(data["evaluations"]))
-        return state, data["validation"]
+        best = data.get("validation_best")  # absent from checkpoints of runs without a validation set
+        champion = _Champion(Program.from_json(best["program"]), np.asarray(best["objectives"], np.float64),
+                             int(best["generation"])) if best else None
+        return state, data["validation"], champion
     except (ValueError, KeyError, TypeError, AttributeError, ImitgpError) as error:
         raise RunError(f"{path}: the checkpoint is damaged ({error})") from None
 
@@ -340,6 +359,7 @@ class _Context:
     best_log: rundir.BestLog
     run_dir: Path
     validation: dict
+    champion: _Champion | None
     fitted: _Fitted
     progress: Callable | None = None
     started: float = 0.0
@@ -399,14 +419,17 @@ def _select(front: list[tuple[Program, np.ndarray]], key, validation: dict | Non
     ``validation`` (hash -> scores, the first ``count`` the objectives) is given, training
     ones breaking ties; on its training scores otherwise. A member that failed on the
     validation clips (NaN) is chosen last."""
-    def on_validation(item) -> float:
-        scores = validation.get(item[0].hash) if validation else None
-        value = key(np.asarray(scores[:count], float)) if scores is not None else math.inf
-        return value if math.isfinite(value) else math.inf
-
     if validation:
-        return min(front, key=lambda item: (on_validation(item), key(item[1]), item[0].size, item[0].hash))
+        return min(front, key=lambda item: (_on_validation(validation, key, count, item[0]), key(item[1]),
+                                            item[0].size, item[0].hash))
     return min(front, key=lambda item: (key(item[1]), item[0].size, item[0].hash))
+
+
+def _on_validation(validation: dict, key, count: int, program: Program) -> float:
+    """The criterion on ``program``'s validation scores; inf when it has none or failed there."""
+    scores = validation.get(program.hash)
+    value = key(np.asarray(scores[:count], float)) if scores is not None else math.inf
+    return value if math.isfinite(value) else math.inf
 
 
 # -- the run ------------------------------------------------------------------------------------
@@ -443,14 +466,14 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
         run_dir = Path(resume)
         recorded = _check_resume(run_dir, recipe, datasets)
         _check_seeds(run_dir, plan, recorded)
-        state, validation_scores = _restore(run_dir / "checkpoint.json", plan)
+        state, validation_scores, champion = _restore(run_dir / "checkpoint.json", plan)
     else:
         run_dir = Path(out) if out is not None else default_run_dir(recipe)
         if run_dir.exists() and any(run_dir.iterdir()):
             raise RunError(f"{run_dir}: exists and is not empty; choose another --out, or --resume it")
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "recipe.toml").write_text(to_toml(_resolved_data(recipe)))
-        state, validation_scores = None, {}
+        state, validation_scores, champion = None, {}, None
     history = rundir.History(run_dir / "history.parquet", _measures(plan))
     best_log = rundir.BestLog(run_dir / "best-by-generation.jsonl")
     run_info = _run_info(plan, recipe, datasets)
@@ -469,7 +492,7 @@ def evolve(recipe_path: str | os.PathLike, *, out: str | os.PathLike | None = No
                                  address=recipe.executor.address or None,
                                  time_limit=recipe.executor.time_limit or None)
         try:
-            ctx = _Context(plan, executor, history, best_log, run_dir, validation_scores,
+            ctx = _Context(plan, executor, history, best_log, run_dir, validation_scores, champion,
                            _Fitted(8 * plan.config.islands * plan.config.population), progress)
             state = _loop(ctx, state)
             best = _finish(ctx, state, run_info)
@@ -698,6 +721,7 @@ def _enter_phase(ctx: _Context, state: engine.EvolutionState, phase: PhasePlan) 
     state.phase, state.archive = phase.index, {}
     state.best_validation, state.stale = math.inf, 0
     ctx.validation.clear()
+    ctx.champion = None
     ctx.fitted.clear()
     programs = [p for island in state.islands for p in island.programs]
     results = _evaluate_new(programs, ctx, state, phase)
@@ -716,18 +740,23 @@ def _after_generation(ctx: _Context, state: engine.EvolutionState, migrated: boo
 
 
 def _validate(ctx: _Context, state) -> None:
-    """Score the front on the phase's validation set; track the best for early stopping."""
+    """Score the front on the phase's validation set; track its best member so far (for early
+    stopping, and as a candidate for best.json)."""
     plan = ctx.plan
     phase = plan.phases[state.phase]
     if "validation" not in phase.specs:
         return
     front = engine.front_of(state)
+    if not front:
+        state.stale += 1
+        return
     _validate_front(ctx, state, front)
-    key = _criterion(plan, phase)
-    candidates = [key(np.asarray(ctx.validation[p.hash][:len(phase.objectives)])) for p, _ in front]
-    best = min((c for c in candidates if math.isfinite(c)), default=math.inf)  # NaN: failed on validation
+    key, count = _criterion(plan, phase), len(phase.objectives)
+    program, values = _select(front, key, ctx.validation, count)
+    best = _on_validation(ctx.validation, key, count, program)  # inf: failed on validation
     if best < state.best_validation - 1e-9:
         state.best_validation, state.stale = best, 0
+        ctx.champion = _Champion(program, np.asarray(values, np.float64), state.generation)
     else:
         state.stale += 1
 
@@ -751,7 +780,7 @@ def _save(ctx: _Context, state) -> None:
     ctx.history.write()  # first: on resume, rows past the checkpoint are dropped from both
     phase = ctx.plan.phases[state.phase]
     ctx.best_log.add(state.generation, state.phase, phase.objectives, _criterion(ctx.plan, phase), state.islands)
-    rundir.write_checkpoint(ctx.run_dir / "checkpoint.json", _checkpoint_data(state, ctx.validation))
+    rundir.write_checkpoint(ctx.run_dir / "checkpoint.json", _checkpoint_data(state, ctx.validation, ctx.champion))
     _write_front(ctx, state)
 
 
@@ -811,10 +840,15 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     if not front:
         raise RunError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
     on_validation = plan.recipe.objectives.select_on == "validation" and "validation" in phase.specs
+    champion = ctx.champion if on_validation else None
     if on_validation:
         _validate_front(ctx, state, front)  # normally done already, after the last generation
+        if champion is not None and all(p.hash != champion.program.hash for p, _ in front):
+            front = [*front, (champion.program, champion.objectives)]  # best on validation, off the front now
     best, values = _select(front, _criterion(plan, phase), ctx.validation if on_validation else None,
                            len(phase.objectives))
+    off_front = champion is not None and best.hash == champion.program.hash and \
+        all(p.hash != best.hash for p, _ in engine.front_of(state))
     # its details (per-frame RMSEs, courses reached) and per clip or course, on the training set again
     # ("train_best": fitted once more, with the shrinkage evolution did not score; docs/learning.md)
     shrunk = "train_best" in phase.specs
@@ -845,8 +879,10 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     if phase.baselines:
         extra["baselines"] = {which: scores for which, scores in phase.baselines.items() if which != "fitted"}
     record = _program_record(ctx, state, best, values, extra, validation)
-    record = record.replace(provenance={**record.provenance,
-                                        "selected_on": "validation" if on_validation else "train"})
+    chosen = {"selected_on": "validation" if on_validation else "train"}
+    if off_front:
+        chosen["selected_from"] = f"the front of generation {champion.generation}"  # type: ignore[union-attr]
+    record = record.replace(provenance={**record.provenance, **chosen})
     record.save(ctx.run_dir / "best.json")
     return dict(record.objectives)
 

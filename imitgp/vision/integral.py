@@ -10,6 +10,9 @@ by every window integral reading it.
 The output is linear in alpha_0 and the alpha_i (:class:`~imitgp.registry.Linear`):
 the features are the mu_i, which depend on the windows' bounds and operators only,
 so fitness can fit the coefficients by least squares and cache the features.
+
+``symmetricWindowsIntegral`` (beyond the paper) is formula (1) with every pair summed, a
+value that an image and its mirror share (the ``restricted-detection-symmetric`` grammar).
 """
 
 from __future__ import annotations
@@ -93,6 +96,10 @@ def _with_coefficients(params, intercept: float, coefficients) -> dict:
     return {**params, "alpha0": float(min(max(intercept, ALPHA0.lo), ALPHA0.hi)), "windows": windows}
 
 
+def _integral(image: np.ndarray, alpha0: float, windows: tuple[Window, ...]) -> float:
+    return float(Linear.combine(alpha0, [w.alpha for w in windows], window_features(image, windows=windows)))
+
+
 WINDOWS_LINEAR = Linear(features=window_features, feature_key=_feature_key, coefficients=_coefficients,
                         with_coefficients=_with_coefficients, table=integral_tables, table_features=table_features)
 
@@ -105,4 +112,20 @@ def windowsIntegralCompute(
     windows: Annotated[tuple, WindowPairs()],
 ) -> float:
     """Linear combination of mirrored window means, formula (1): alpha_0 + sum alpha_i (mu_L +- mu_R)."""
-    return float(Linear.combine(alpha0, [w.alpha for w in windows], window_features(image, windows=windows)))
+    return _integral(image, alpha0, windows)
+
+
+@primitive(returns=Kind.REAL, symbol="REAL", linear=WINDOWS_LINEAR, integrates_windows=True, extension=True)
+def symmetricWindowsIntegral(
+    image: Image,
+    *,
+    alpha0: Annotated[float, ALPHA0],
+    windows: Annotated[tuple, WindowPairs(signs=("+",))],
+) -> float:
+    """Formula (1) with every pair summed, alpha_0 + sum alpha_i (mu_L + mu_R) (beyond the paper).
+
+    The value of an image and of its mirror are the same, so an obstacle detector made of it
+    answers alike for an obstacle ahead, on the left or on the right: it cannot be a left-right
+    difference, which is zero for an obstacle straight ahead (docs/evolution.md).
+    """
+    return _integral(image, alpha0, windows)

@@ -210,15 +210,20 @@ def test_a_run_recorded_before_a_new_recipe_key_resumes(tmp_path, balance_datase
     evolve(recipe, resume=older, overrides=every)
 
 
-@pytest.mark.parametrize("structure", ["restricted", "free"])
+@pytest.mark.parametrize("structure", ["restricted", "free", "restricted-symmetric"])
 def test_other_structures_evolve(tmp_path, balance_dataset, structure):
     recipe = write_recipe(tmp_path, balance_dataset, generations=2)
-    recipe.write_text(recipe.read_text().replace('kind = "command"', f'kind = "{structure}"'))
+    kind, _, variant = structure.partition("-")
+    table = f'kind = "{kind}"' + ('\ndetection_grammar = "restricted-detection-symmetric"' if variant else "")
+    recipe.write_text(recipe.read_text().replace('kind = "command"', table))
     run = evolve(recipe, out=tmp_path / "run")
     best = Program.load(run / "best.json")
-    assert best.structure == structure
-    if structure == "restricted":
+    assert best.structure == kind
+    if kind == "restricted":
         assert set(best.trees) == {"detection", "command"} and set(best.params) == {"goal_speed", "goal_gain"}
+        detection = {node.op for path, node in best.nodes() if path.startswith("detection")}
+        assert ("symmetricWindowsIntegral" in detection) == bool(variant)
+        assert ("windowsIntegralCompute" in detection) != bool(variant)
 
 
 def _run_record(run):
@@ -394,7 +399,30 @@ def test_select_on_validation_chooses_best_json_by_its_validation_score(tmp_path
     front = json.loads((run / "front.json").read_text())["programs"]
     best = json.loads((run / "best.json").read_text())
     assert best["provenance"]["selected_on"] == "validation"
-    assert best["objectives"]["validation"]["Y"] == min(p["objectives"]["validation"]["Y"] for p in front)
+    assert best["objectives"]["validation"]["Y"] <= min(p["objectives"]["validation"]["Y"] for p in front)
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    scored = [y for which, y in zip(history["set"], history["Y"]) if which == "validation"]
+    assert best["objectives"]["validation"]["Y"] == min(scored)
+
+
+def test_the_best_on_validation_is_kept_after_it_leaves_the_front(tmp_path):
+    # the driver follows the brightness on two clips only: the front goes on to over-learn the
+    # training clips, and its best member on the validation clips drops off it (Gagne, sec. 5.3)
+    from imitgp.evolve.run import _restore
+
+    dataset = write_balance_dataset(tmp_path / "few.mcap", following={1, 4}, seed=2)
+    recipe = write_recipe(tmp_path, dataset, generations=8, population=8)
+    run = evolve(recipe, out=tmp_path / "run", overrides={"objectives": {"select_on": "validation"}})
+    best = json.loads((run / "best.json").read_text())
+    front = json.loads((run / "front.json").read_text())["programs"]
+    history = pq.read_table(run / "history.parquet").to_pydict()
+    scored = [y for which, y in zip(history["set"], history["Y"]) if which == "validation"]
+    on_front = min(p["objectives"]["validation"]["Y"] for p in front)
+    assert best["objectives"]["validation"]["Y"] == min(scored) < on_front / 2
+    assert best["provenance"]["selected_from"].startswith("the front of generation ")
+    assert best["provenance"]["hash"] not in {p["provenance"]["hash"] for p in front}
+    _, _, champion = _restore(run / "checkpoint.json")  # a resume would choose it too
+    assert champion.program.hash == best["provenance"]["hash"]
 
 
 @pytest.mark.parametrize("target, coefficients", [("best", True), ("every", True), ("best", False)])

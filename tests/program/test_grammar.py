@@ -8,11 +8,12 @@ import pytest
 from imitgp.errors import GrammarError
 from imitgp.program.grammar import load_grammar
 from imitgp.program.operators import generate
+from imitgp.program.tree import walk
 from imitgp.kinds import Kind
 
 
 @pytest.mark.parametrize("name", ["command", "restricted-command", "restricted-detection", "free",
-                                  "command-morphology"])
+                                  "command-morphology", "restricted-detection-symmetric"])
 def test_shipped_grammars_load(name):
     grammar = load_grammar(name)
     assert grammar.min_depth(grammar.start) >= 2
@@ -34,6 +35,16 @@ def test_detection_grammar_has_no_constants_or_binary_operators():
     used = load_grammar("restricted-detection").uses()
     assert {"scalarThreshold", "not", "windowsIntegralCompute"} <= used
     assert not used & {"scalarConstant", "add", "subtract", "multiply", "divide", "directMove"}
+
+
+def test_symmetric_detection_grammar_is_the_papers_with_summed_window_pairs():
+    paper, symmetric = load_grammar("restricted-detection"), load_grammar("restricted-detection-symmetric")
+    assert symmetric.uses() == paper.uses() - {"windowsIntegralCompute"} | {"symmetricWindowsIntegral"}
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        for _, node in walk(generate(symmetric, rng, max_depth=6), ""):
+            if node.op == "symmetricWindowsIntegral":
+                assert {w.sign for w in node.params["windows"]} == {"+"}
 
 
 def test_generation_follows_the_rule_probabilities():

@@ -33,6 +33,27 @@ def test_window_pairs_mirror_about_the_vertical_axis():
     assert value == pytest.approx(0.0, abs=1e-9)
 
 
+def test_symmetric_window_integral_sums_every_pair_and_ignores_a_mirror():
+    spec = get("symmetricWindowsIntegral").params["windows"]
+    rng = np.random.default_rng(3)
+    drawn = [spec.sample(rng) for _ in range(200)]
+    assert {w.sign for pairs in drawn for w in pairs} == {"+"}
+    assert {w.sign for pairs in drawn for w in spec.perturb(pairs, rng, 1.0)} == {"+"}
+    assert spec.check((Window(0.1, 0.2, 0.0, 1.0, "-", 1.0),)) == "pair 0: sign = '-' is not one of ['+']"
+    assert WindowPairs().check((Window(0.1, 0.2, 0.0, 1.0, "-", 1.0),)) is None
+    # an obstacle straight ahead (a dark block in the middle): a '-' pair sees nothing, a '+' pair sees it
+    image = np.full((40, 80), 200.0, np.float32)
+    image[10:30, 30:50] = 20.0
+    pair = Window(0.35, 0.5, 0.0, 1.0, "+", 1.0)
+    ahead = get("symmetricWindowsIntegral").fn(image, alpha0=0.0, windows=(pair,))
+    free = get("symmetricWindowsIntegral").fn(np.full_like(image, 200.0), alpha0=0.0, windows=(pair,))
+    assert ahead < free - 100.0
+    difference = get("windowsIntegralCompute").fn(image, alpha0=0.0, windows=(Window(0.35, 0.5, 0.0, 1.0, "-", 1.0),))
+    assert difference == pytest.approx(0.0, abs=1e-9)
+    assert get("symmetricWindowsIntegral").fn(image[:, ::-1].copy(), alpha0=0.0, windows=drawn[0]) == \
+        pytest.approx(get("symmetricWindowsIntegral").fn(image, alpha0=0.0, windows=drawn[0]), rel=1e-12)
+
+
 def test_windows_cover_at_least_one_pixel_of_a_tiny_image():
     left, right = window_bounds(Window(0.2, 0.2, 0.5, 0.5, "+", 1.0), 1, 1)
     assert left == (0, 1, 0, 1) and right == (0, 1, 0, 1)
