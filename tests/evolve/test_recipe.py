@@ -43,6 +43,10 @@ def test_the_paper_experiments_have_their_phases():
     seeded = load_recipe(RECIPES / "paper" / "5.3-restricted-seeded.toml")
     assert [p.seeds for p in seeded.phases] == [[], ["reference-flow-balance-restricted"]]
     assert not seeded.structure.seeds and not any(p.seeds for p in restricted.phases)
+    symmetric = load_recipe(RECIPES / "paper" / "5.3-restricted-symmetric.toml")
+    assert symmetric.structure.detection_grammar == "restricted-detection-symmetric"
+    assert symmetric.objectives.select_on == "validation"
+    assert symmetric.phases[-1].table["validation_world"] == "bookshelves-validation"
     assert load_recipe(RECIPES / "paper" / "6.2-corridor.toml").phases[0].table["test_world"] == "corridor"
 
 
