@@ -9,8 +9,8 @@ re-evaluates the whole population under the new objectives (the history records
 the phase). At the end ``best.json`` is chosen from the last phase's front and
 scored once on its test set; chosen on a validation set (``select_on``), the candidates
 are that front and the phase's best front member on validation so far, which may have
-left the front since (Gagne's choice against over-learning, sec. 5.3). The run directory is written through
-:mod:`imitgp.evolve.rundir`.
+left the front since (Gagne's choice against over-learning, sec. 5.3). The run
+directory is written through :mod:`imitgp.evolve.rundir`.
 
 With ``[learning]`` fitting, an imitation evaluation returns the fitted program
 (fitted coefficients, output scaling) and that is what the population keeps
