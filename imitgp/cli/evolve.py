@@ -141,8 +141,8 @@ def summary(best: dict, run_info: dict, run_dir: Path) -> str:
     if folds >= 2:
         lines.append(f"* out of fold: each training clip predicted by the fit on the others ({folds} folds)")
     if chosen_on_validation and objectives.get("validation"):
-        lines.append("+ best.json was chosen among the front on these clips (select_on); a test set is the "
-                     "unbiased estimate")
+        lines.append("+ best.json was chosen on these clips (select_on), among the last front and the best here of "
+                     "the earlier ones; a test set is the unbiased estimate")
     driven = objectives.get("test_world")
     if driven:
         courses = driven.get("courses") or []

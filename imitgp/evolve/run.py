@@ -756,7 +756,8 @@ def _validate(ctx: _Context, state) -> None:
     best = _on_validation(ctx.validation, key, count, program)  # inf: failed on validation
     if best < state.best_validation - 1e-9:
         state.best_validation, state.stale = best, 0
-        ctx.champion = _Champion(program, np.asarray(values, np.float64), state.generation)
+        ctx.champion = _Champion(program, np.array(values, np.float64), state.generation)  # a copy: migration
+        # writes the islands' objective rows in place
     else:
         state.stale += 1
 
@@ -881,7 +882,8 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     record = _program_record(ctx, state, best, values, extra, validation)
     chosen = {"selected_on": "validation" if on_validation else "train"}
     if off_front:
-        chosen["selected_from"] = f"the front of generation {champion.generation}"  # type: ignore[union-attr]
+        chosen["selected_from"] = (f"the front of generation {champion.generation} "  # type: ignore[union-attr]
+                                   f"(phase {phase.index + 1})")
     record = record.replace(provenance={**record.provenance, **chosen})
     record.save(ctx.run_dir / "best.json")
     return dict(record.objectives)

@@ -296,7 +296,9 @@ def _markdown(record: RunRecord, pictures: dict[str, Path], out: Path, commands:
     else:
         lines += _score_rows(record)
         lines += ["", (f"{best.structure} structure, {best.size} nodes, depth {best.depth}, hash `{best.hash}`, "
-                      f"generation {best.provenance.get('generation', '—')}."), "",
+                      f"generation {best.provenance.get('generation', '—')}"
+                      + (f", chosen from {best.provenance['selected_from']}" if best.provenance.get("selected_from")
+                         else "") + "."), "",
                   "```text", best.pretty(), "```"]
     for phase in reversed(record.phases):
         suffix = "" if phase.index == record.last_phase.index else f"_phase{phase.index + 1}"

@@ -11,7 +11,7 @@ The output is linear in alpha_0 and the alpha_i (:class:`~imitgp.registry.Linear
 the features are the mu_i, which depend on the windows' bounds and operators only,
 so fitness can fit the coefficients by least squares and cache the features.
 
-``symmetricWindowsIntegral`` (beyond the paper) is formula (1) with every pair summed, a
+``symmetricWindowsIntegral`` (beyond the paper) is formula (1) with every pair summed: a
 value that an image and its mirror share (the ``restricted-detection-symmetric`` grammar).
 """
 
@@ -124,8 +124,11 @@ def symmetricWindowsIntegral(
 ) -> float:
     """Formula (1) with every pair summed, alpha_0 + sum alpha_i (mu_L + mu_R) (beyond the paper).
 
-    The value of an image and of its mirror are the same, so an obstacle detector made of it
-    answers alike for an obstacle ahead, on the left or on the right: it cannot be a left-right
-    difference, which is zero for an obstacle straight ahead (docs/evolution.md).
+    An image and its mirror give the same value. A detector reading an input that a mirror
+    leaves unchanged (the camera image, gaussian, laplacian, threshold, sobel H, the flow's
+    norms, time to contact) therefore answers alike for an obstacle ahead, left or right, and
+    cannot be a left-right difference, which is zero for an obstacle straight ahead. Inputs
+    that a mirror negates (sobel V, horizontalProjection) or turns (an oblique gabor) still can
+    be (docs/evolution.md).
     """
     return _integral(image, alpha0, windows)

@@ -420,6 +420,7 @@ def test_the_best_on_validation_is_kept_after_it_leaves_the_front(tmp_path):
     on_front = min(p["objectives"]["validation"]["Y"] for p in front)
     assert best["objectives"]["validation"]["Y"] == min(scored) < on_front / 2
     assert best["provenance"]["selected_from"].startswith("the front of generation ")
+    assert best["provenance"]["selected_from"].endswith("(phase 1)")
     assert best["provenance"]["hash"] not in {p["provenance"]["hash"] for p in front}
     _, _, champion = _restore(run / "checkpoint.json")  # a resume would choose it too
     assert champion.program.hash == best["provenance"]["hash"]
