@@ -841,15 +841,15 @@ def _finish(ctx: _Context, state, run_info: dict) -> dict:
     if not front:
         raise RunError(f"{ctx.run_dir}: every program failed to evaluate; see history.parquet's error column")
     on_validation = plan.recipe.objectives.select_on == "validation" and "validation" in phase.specs
+    on_front = {p.hash for p, _ in front}
     champion = ctx.champion if on_validation else None
     if on_validation:
         _validate_front(ctx, state, front)  # normally done already, after the last generation
-        if champion is not None and all(p.hash != champion.program.hash for p, _ in front):
+        if champion is not None and champion.program.hash not in on_front:
             front = [*front, (champion.program, champion.objectives)]  # best on validation, off the front now
     best, values = _select(front, _criterion(plan, phase), ctx.validation if on_validation else None,
                            len(phase.objectives))
-    off_front = champion is not None and best.hash == champion.program.hash and \
-        all(p.hash != best.hash for p, _ in engine.front_of(state))
+    off_front = best.hash not in on_front  # only the champion can be
     # its details (per-frame RMSEs, courses reached) and per clip or course, on the training set again
     # ("train_best": fitted once more, with the shrinkage evolution did not score; docs/learning.md)
     shrunk = "train_best" in phase.specs
